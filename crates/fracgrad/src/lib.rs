@@ -1,0 +1,3 @@
+//! # fracgrad
+//!
+//! Fractional calculus and fractional gradient descent. Filled by the fracgrad issue.

@@ -1,0 +1,152 @@
+//! The `Plant` trait and the nonlinear quadcopter.
+//!
+//! The quadcopter vector field (world ENU, body FLU, ZYX Euler angles; see docs/dynamics.md):
+//!
+//! ```text
+//! p'     = v
+//! v'     = (1/m) R(eta) e3 T  -  g e3  -  (1/m) D(v - v_wind(t))      D_i(u) = k_i |u_i| u_i
+//! eta'   = M(eta) omega
+//! omega' = J^-1 ( tau - omega x J omega - omega x h_r )               h_r = Jp (sum s_i w_i) e3
+//! w_i'   = (w_cmd,i - w_i) / tau_m                                    (first-order motors)
+//! w_i''  = (w_cmd,i - w_i) / tau_m^2 - 2 zeta w_i' / tau_m            (second-order motors)
+//! ```
+//! with `T` and `tau` from the mixer's allocation of `b w_i^2` and `c w_i^2`, the commands clamped
+//! to the rotor speed limits, and `-omega x h_r` the gyroscopic torque of the spinning rotors
+//! (`s_i = +1` counter-clockwise seen from above). The reaction torque `Jp sum s_i w_i'` of the
+//! rotors' acceleration is neglected, as in the paper and the reference simulator.
+
+use nalgebra::{Vector3, Vector4};
+
+use crate::integrate::OdeState;
+use crate::mixer::Mixer;
+use crate::params::{MotorModel, Vehicle};
+use crate::rotation::{euler_rates_matrix, rotation_matrix};
+use crate::state::{StateVector, block, idx};
+use crate::wind::Wind;
+
+/// A continuous-time plant: a pure vector field `x' = f(t, x, u, d)`.
+///
+/// No IO and no mutation: integrators and simulation loops call it as often as they need.
+pub trait Plant {
+    /// The state the integrators advance.
+    type State: OdeState;
+    /// The control input, held constant over an integration step.
+    type Input;
+    /// Exogenous disturbance (for the quadcopter a wind field of time).
+    type Disturbance;
+
+    /// The time derivative of the state.
+    fn deriv(&self, t: f64, x: &Self::State, u: &Self::Input, d: &Self::Disturbance) -> Self::State;
+}
+
+/// Rotor speed commands, rad/s, motors numbered as in the vehicle's layout.
+pub type RotorCommand = [f64; 4];
+
+/// The nonlinear quadcopter of the paper's section 2.1 with the extensions of the spec.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Quadcopter {
+    vehicle: Vehicle,
+    mixer: Mixer,
+    inertia_inv: Vector3<f64>,
+}
+
+impl Quadcopter {
+    /// The plant of a validated vehicle.
+    pub fn new(vehicle: Vehicle) -> Self {
+        let mixer = Mixer::new(&vehicle);
+        let inertia_inv = vehicle.inertia.map(|j| 1.0 / j);
+        Self { vehicle, mixer, inertia_inv }
+    }
+
+    /// The vehicle parameters.
+    pub fn vehicle(&self) -> &Vehicle {
+        &self.vehicle
+    }
+
+    /// The mixer of this vehicle.
+    pub fn mixer(&self) -> &Mixer {
+        &self.mixer
+    }
+
+    /// The state at rest at `position`, rotors at hover speed and motor dynamics at rest.
+    pub fn hover_state(&self, position: Vector3<f64>) -> StateVector {
+        crate::state::QuadState::at_rest(position, self.vehicle.hover_speed()).to_vector()
+    }
+
+    /// A command clamped to the rotor speed limits.
+    pub fn clamp_command(&self, u: &RotorCommand) -> RotorCommand {
+        u.map(|w| w.clamp(self.vehicle.speed_min, self.vehicle.speed_max))
+    }
+
+    /// The rotor speeds that act on the body: the clamped command without motor dynamics, else the
+    /// motor state clamped to the limits.
+    pub fn rotor_speeds(&self, x: &StateVector, u: &RotorCommand) -> RotorCommand {
+        match self.vehicle.motor {
+            MotorModel::None => self.clamp_command(u),
+            _ => std::array::from_fn(|i| {
+                x[idx::ROTOR + i].clamp(self.vehicle.speed_min, self.vehicle.speed_max)
+            }),
+        }
+    }
+
+    /// Aerodynamic drag force on the airframe, world frame, N.
+    pub fn drag_force(&self, v_rel: &Vector3<f64>) -> Vector3<f64> {
+        -self.vehicle.drag_coeff.component_mul(&v_rel.abs()).component_mul(v_rel)
+    }
+}
+
+impl Plant for Quadcopter {
+    type State = StateVector;
+    type Input = RotorCommand;
+    type Disturbance = Wind;
+
+    fn deriv(&self, t: f64, x: &StateVector, u: &RotorCommand, wind: &Wind) -> StateVector {
+        let veh = &self.vehicle;
+        let w = self.rotor_speeds(x, u);
+        let wrench: Vector4<f64> = self.mixer.wrench(&w);
+        let thrust = wrench[0];
+        let torque = Vector3::new(wrench[1], wrench[2], wrench[3]);
+
+        let v = block(x, idx::VEL);
+        let euler = block(x, idx::EULER);
+        let omega = block(x, idx::OMEGA);
+        let r = rotation_matrix(&euler);
+
+        let v_rel = v - wind.velocity(t);
+        let accel = r.column(2) * (thrust / veh.mass_kg) - Vector3::new(0.0, 0.0, veh.gravity)
+            + self.drag_force(&v_rel) / veh.mass_kg;
+        let euler_dot = euler_rates_matrix(&euler) * omega;
+
+        let j_omega = veh.inertia.component_mul(&omega);
+        let mut net = torque - omega.cross(&j_omega);
+        if veh.gyroscopic {
+            let spin: f64 = veh.motors.iter().zip(&w).map(|(m, wi)| m.spin * wi).sum();
+            net -= omega.cross(&Vector3::new(0.0, 0.0, veh.rotor_inertia * spin));
+        }
+        let omega_dot = self.inertia_inv.component_mul(&net);
+
+        let mut dx = StateVector::zeros();
+        dx.fixed_rows_mut::<3>(idx::POS).copy_from(&v);
+        dx.fixed_rows_mut::<3>(idx::VEL).copy_from(&accel);
+        dx.fixed_rows_mut::<3>(idx::EULER).copy_from(&euler_dot);
+        dx.fixed_rows_mut::<3>(idx::OMEGA).copy_from(&omega_dot);
+        let cmd = self.clamp_command(u);
+        match veh.motor {
+            MotorModel::None => {}
+            MotorModel::FirstOrder { tau_s } => {
+                for i in 0..4 {
+                    dx[idx::ROTOR + i] = (cmd[i] - x[idx::ROTOR + i]) / tau_s;
+                }
+            }
+            MotorModel::SecondOrder { tau_s, zeta } => {
+                for i in 0..4 {
+                    let wd = x[idx::ROTOR_RATE + i];
+                    dx[idx::ROTOR + i] = wd;
+                    dx[idx::ROTOR_RATE + i] =
+                        (cmd[i] - x[idx::ROTOR + i]) / (tau_s * tau_s) - 2.0 * zeta * wd / tau_s;
+                }
+            }
+        }
+        dx
+    }
+}

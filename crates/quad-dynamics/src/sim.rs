@@ -1,0 +1,331 @@
+//! The simulation loop: a controller sampled at a fixed rate with zero-order hold, the plant
+//! integrated in substeps, and the recorded trajectory.
+//!
+//! Timing: ticks at `t_k = k / tick_hz`, `k = 0..=n` with `n = round(duration * tick_hz)`. At each
+//! tick the controller sees the state and returns rotor speed commands; the command computed at
+//! `t_k` applies from `t_k + latency` on (from `t_k` itself without latency). Before the first
+//! command arrives, the rotor speeds of the initial state are held. Between breakpoints the plant
+//! is integrated in equal substeps of at most `substep_s`.
+
+use std::collections::VecDeque;
+
+use crate::error::{DynamicsError, Validator};
+use crate::integrate::{Integrator, IntegratorMemory, IntegratorStats, OdeState};
+use crate::plant::{Plant, Quadcopter, RotorCommand};
+use crate::state::{StateVector, idx};
+use crate::wind::Wind;
+
+/// Options of the simulation loop.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SimOptions {
+    /// Controller rate, Hz (default 200).
+    pub tick_hz: f64,
+    /// Largest plant substep, s (default 1 ms).
+    pub substep_s: f64,
+    /// Flight duration, s.
+    pub duration_s: f64,
+    /// Extra command latency, s (default 0): a command computed at `t_k` applies from `t_k + latency`.
+    pub latency_s: f64,
+}
+
+impl Default for SimOptions {
+    fn default() -> Self {
+        Self { tick_hz: 200.0, substep_s: 1e-3, duration_s: 25.2, latency_s: 0.0 }
+    }
+}
+
+/// Tolerance for comparing tick and breakpoint times, s.
+const TIME_EPS: f64 = 1e-9;
+
+impl SimOptions {
+    /// Checks every option, reporting every invalid one.
+    pub fn validate(&self) -> Result<(), DynamicsError> {
+        let mut v = Validator::new();
+        v.check(
+            self.tick_hz.is_finite() && self.tick_hz > 0.0,
+            "tick_hz",
+            self.tick_hz,
+            "a finite number > 0",
+        );
+        v.check(
+            self.substep_s.is_finite()
+                && self.substep_s > 0.0
+                && self.substep_s <= 1.0 / self.tick_hz + TIME_EPS,
+            "substep_s",
+            self.substep_s,
+            format!("> 0 and <= the tick period ({} s)", 1.0 / self.tick_hz),
+        );
+        v.positive("duration_s", self.duration_s);
+        v.non_negative("latency_s", self.latency_s);
+        v.finish()
+    }
+
+    /// Number of tick intervals in the flight.
+    pub fn ticks(&self) -> usize {
+        (self.duration_s * self.tick_hz).round() as usize
+    }
+
+    /// Time of tick `k`.
+    pub fn tick_time(&self, k: usize) -> f64 {
+        k as f64 / self.tick_hz
+    }
+}
+
+/// One recorded controller tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sample {
+    /// Time, s.
+    pub t: f64,
+    /// Plant state at `t`.
+    pub state: StateVector,
+    /// Command the controller computed at `t`, rad/s.
+    pub command: RotorCommand,
+    /// Rotor speeds acting on the body at `t`, rad/s.
+    pub rotor_speeds: RotorCommand,
+}
+
+/// A recorded flight: one sample per tick from `t = 0` to the end, and the integrator's work.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Trajectory {
+    /// Samples, in time order.
+    pub samples: Vec<Sample>,
+    /// Work done by the integrator.
+    pub stats: IntegratorStats,
+}
+
+/// Flies `plant` from `x0` for `opts.duration_s`, asking `controller(t, state)` for rotor speed
+/// commands at every tick. Stops with [`DynamicsError::NonFinite`] (and the time) if the state
+/// stops being finite.
+pub fn simulate<I, F>(
+    plant: &Quadcopter,
+    integrator: &I,
+    wind: &Wind,
+    x0: &StateVector,
+    opts: &SimOptions,
+    mut controller: F,
+) -> Result<Trajectory, DynamicsError>
+where
+    I: Integrator,
+    F: FnMut(f64, &StateVector) -> RotorCommand,
+{
+    opts.validate()?;
+    let n = opts.ticks();
+    let mut x = *x0;
+    let mut memory = IntegratorMemory::default();
+    let mut samples = Vec::with_capacity(n + 1);
+    let mut active: RotorCommand = std::array::from_fn(|i| x0[idx::ROTOR + i]);
+    let mut pending: VecDeque<(f64, RotorCommand)> = VecDeque::new();
+
+    for k in 0..=n {
+        let t = opts.tick_time(k);
+        let command = controller(t, &x);
+        pending.push_back((t + opts.latency_s, command));
+        // Commands due now take effect before the state is recorded.
+        while let Some(&(ta, c)) = pending.front() {
+            if ta > t + TIME_EPS {
+                break;
+            }
+            active = c;
+            pending.pop_front();
+        }
+        samples.push(Sample { t, state: x, command, rotor_speeds: plant.rotor_speeds(&x, &active) });
+        if k == n {
+            break;
+        }
+        let t_next = opts.tick_time(k + 1);
+        let mut seg_start = t;
+        loop {
+            let (seg_end, switch) = match pending.front() {
+                Some(&(ta, _)) if ta < t_next - TIME_EPS => (ta, true),
+                _ => (t_next, false),
+            };
+            integrate_segment(
+                plant,
+                integrator,
+                wind,
+                &mut x,
+                seg_start,
+                seg_end,
+                opts.substep_s,
+                &active,
+                &mut memory,
+            )?;
+            if !switch {
+                break;
+            }
+            active = pending.pop_front().expect("front exists").1;
+            seg_start = seg_end;
+        }
+    }
+    Ok(Trajectory { samples, stats: memory.stats })
+}
+
+fn integrate_segment<I: Integrator>(
+    plant: &Quadcopter,
+    integrator: &I,
+    wind: &Wind,
+    x: &mut StateVector,
+    t0: f64,
+    t1: f64,
+    max_h: f64,
+    u: &RotorCommand,
+    memory: &mut IntegratorMemory,
+) -> Result<(), DynamicsError> {
+    let len = t1 - t0;
+    if len <= TIME_EPS {
+        return Ok(());
+    }
+    let steps = ((len / max_h) - 1e-9).ceil().max(1.0) as usize;
+    let h = len / steps as f64;
+    for j in 0..steps {
+        let t = t0 + j as f64 * h;
+        *x = integrator.advance(plant, t, x, h, u, wind, memory)?;
+        if let Some(component) = x.first_non_finite() {
+            return Err(DynamicsError::NonFinite { t_s: t + h, component });
+        }
+    }
+    Ok(())
+}
+
+/// Integrates the plant with a fixed input from `t0` over `duration` in steps of `h` (no controller).
+pub fn integrate_open_loop<P: Plant, I: Integrator>(
+    plant: &P,
+    integrator: &I,
+    x0: &P::State,
+    u: &P::Input,
+    d: &P::Disturbance,
+    duration: f64,
+    h: f64,
+) -> Result<P::State, DynamicsError> {
+    let steps = (duration / h).round() as usize;
+    let mut memory = IntegratorMemory::default();
+    let mut x = *x0;
+    for k in 0..steps {
+        let t = k as f64 * h;
+        x = integrator.advance(plant, t, &x, h, u, d, &mut memory)?;
+        if let Some(component) = x.first_non_finite() {
+            return Err(DynamicsError::NonFinite { t_s: t + h, component });
+        }
+    }
+    Ok(x)
+}
+
+/// Piecewise-constant rotor speed commands: row `i` applies from `t_start[i]` (inclusive) until
+/// the next row's start. Validated: at least one row, `t_start` finite, non-negative and
+/// increasing, speeds finite and non-negative.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RotorSchedule {
+    rows: Vec<(f64, RotorCommand)>,
+}
+
+/// A schedule row that failed validation (the index is the row's position, from 0).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("row {row}: {message}")]
+pub struct ScheduleError {
+    /// Index of the row, from 0.
+    pub row: usize,
+    /// What is wrong, with the allowed range.
+    pub message: String,
+}
+
+impl RotorSchedule {
+    /// Validates rows `(t_start, [w1, w2, w3, w4])`.
+    pub fn new(rows: Vec<(f64, RotorCommand)>) -> Result<Self, ScheduleError> {
+        if rows.is_empty() {
+            return Err(ScheduleError { row: 0, message: "the schedule has no rows".into() });
+        }
+        for (i, (t, w)) in rows.iter().enumerate() {
+            if !(t.is_finite() && *t >= 0.0) {
+                return Err(ScheduleError {
+                    row: i,
+                    message: format!("t_start = {t}: expected a finite time >= 0"),
+                });
+            }
+            if i > 0 && *t <= rows[i - 1].0 {
+                return Err(ScheduleError {
+                    row: i,
+                    message: format!(
+                        "t_start = {t} does not increase (previous row: {}): expected > {}",
+                        rows[i - 1].0,
+                        rows[i - 1].0
+                    ),
+                });
+            }
+            for (m, wi) in w.iter().enumerate() {
+                if !(wi.is_finite() && *wi >= 0.0) {
+                    return Err(ScheduleError {
+                        row: i,
+                        message: format!("w{} = {wi}: expected a finite rotor speed >= 0 rad/s", m + 1),
+                    });
+                }
+            }
+        }
+        Ok(Self { rows })
+    }
+
+    /// The rows.
+    pub fn rows(&self) -> &[(f64, RotorCommand)] {
+        &self.rows
+    }
+
+    /// The command in force at `t`: the last row whose start is at or before `t` (within 1e-9 s,
+    /// so that tick times with floating rounding select the intended row); the first row before it.
+    pub fn at(&self, t: f64) -> RotorCommand {
+        let i = self.rows.partition_point(|(ts, _)| *ts <= t + TIME_EPS);
+        self.rows[i.saturating_sub(1)].1
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::integrate::Rk4;
+    use crate::params::Vehicle;
+    use nalgebra::Vector3;
+
+    #[test]
+    fn schedule_lookup_is_robust_to_rounding() {
+        let s = RotorSchedule::new(vec![(0.0, [1.0; 4]), (0.3, [2.0; 4])]).unwrap();
+        assert_eq!(s.at(0.1 + 0.2)[0], 2.0); // 0.30000000000000004 and 0.3
+        assert_eq!(s.at(60.0 * (1.0 / 200.0))[0], 2.0); // 0.3 from tick arithmetic
+        assert_eq!(s.at(0.299)[0], 1.0);
+    }
+
+    #[test]
+    fn schedule_errors_name_the_row() {
+        let e = RotorSchedule::new(vec![(0.0, [1.0; 4]), (0.0, [1.0; 4])]).unwrap_err();
+        assert_eq!(e.row, 1);
+        let e = RotorSchedule::new(vec![(0.0, [1.0, -1.0, 1.0, 1.0])]).unwrap_err();
+        assert!(e.message.contains("w2") && e.message.contains(">= 0"), "{e}");
+    }
+
+    #[test]
+    fn records_every_tick_and_applies_latency() {
+        let plant = Quadcopter::new(Vehicle::paper());
+        let x0 = plant.hover_state(Vector3::zeros());
+        let h = plant.vehicle().hover_speed();
+        let opts = SimOptions { duration_s: 0.1, latency_s: 0.0125, ..SimOptions::default() };
+        let traj = simulate(&plant, &Rk4, &Wind::None, &x0, &opts, |t, _| {
+            if t >= 0.02 - 1e-9 { [h + 50.0; 4] } else { [h; 4] }
+        })
+        .unwrap();
+        assert_eq!(traj.samples.len(), 21);
+        assert_eq!(traj.samples[20].t, 0.1);
+        // The step commanded at 0.02 s takes effect at 0.0325 s: the rotors are still at hover at 0.03 s.
+        let r6 = traj.samples[6].state[idx::ROTOR];
+        let r7 = traj.samples[7].state[idx::ROTOR];
+        assert_eq!(r6, h, "no response before the latency");
+        assert!(r7 > h, "responds after the latency");
+    }
+
+    #[test]
+    fn bad_options_named() {
+        let err = SimOptions { tick_hz: 0.0, substep_s: -1.0, duration_s: f64::NAN, latency_s: -1.0 }
+            .validate()
+            .unwrap_err()
+            .to_string();
+        for f in ["tick_hz", "substep_s", "duration_s", "latency_s"] {
+            assert!(err.contains(f), "{err}");
+        }
+    }
+}

@@ -1,0 +1,226 @@
+//! Wind: a velocity field of time only, so that the plant stays a pure vector field.
+//!
+//! Random gusts are a sum of sinusoids whose frequencies and phases are drawn once, at
+//! construction, from a seeded ChaCha8 generator: the same seed gives the same wind everywhere.
+
+use nalgebra::Vector3;
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{DynamicsError, Validator};
+
+/// Wind as written in a config (`kind = "none" | "constant" | "sinusoidal" | "gusts"`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum WindConfig {
+    /// Still air.
+    #[default]
+    None,
+    /// A constant wind velocity, world ENU, m/s.
+    Constant {
+        /// Wind velocity, m/s.
+        velocity_m_s: [f64; 3],
+    },
+    /// `mean + amplitude sin(2 pi t / period + phase)` per axis.
+    Sinusoidal {
+        /// Mean wind velocity, m/s.
+        mean_m_s: [f64; 3],
+        /// Amplitude per axis, m/s.
+        amplitude_m_s: [f64; 3],
+        /// Period, s.
+        period_s: f64,
+        /// Phase, rad.
+        #[serde(default)]
+        phase_rad: f64,
+    },
+    /// Seeded random gusts: `mean + sum_k a_k sin(2 pi f_k t + phi_k)` per axis, with the
+    /// amplitudes set so that the standard deviation per axis is `intensity_m_s`.
+    Gusts {
+        /// Mean wind velocity, m/s.
+        mean_m_s: [f64; 3],
+        /// Standard deviation per axis, m/s.
+        intensity_m_s: [f64; 3],
+        /// Shortest gust period, s.
+        min_period_s: f64,
+        /// Longest gust period, s.
+        max_period_s: f64,
+        /// Number of sinusoids per axis.
+        components: usize,
+        /// Seed of the generator.
+        seed: u64,
+    },
+}
+
+/// A validated wind field.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub enum Wind {
+    /// Still air.
+    #[default]
+    None,
+    /// Constant velocity.
+    Constant(Vector3<f64>),
+    /// Sinusoidal.
+    Sinusoidal {
+        /// Mean, m/s.
+        mean: Vector3<f64>,
+        /// Amplitude, m/s.
+        amplitude: Vector3<f64>,
+        /// Angular frequency, rad/s.
+        omega: f64,
+        /// Phase, rad.
+        phase: f64,
+    },
+    /// Random gusts (sum of seeded sinusoids per axis).
+    Gusts {
+        /// Mean, m/s.
+        mean: Vector3<f64>,
+        /// Components per axis.
+        axes: Box<[Vec<GustComponent>; 3]>,
+    },
+}
+
+/// A sinusoid of a gust field: `amplitude sin(omega t + phase)`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GustComponent {
+    /// m/s.
+    pub amplitude: f64,
+    /// rad/s.
+    pub omega: f64,
+    /// rad.
+    pub phase: f64,
+}
+
+impl Wind {
+    /// Wind velocity at time `t`, world ENU, m/s.
+    pub fn velocity(&self, t: f64) -> Vector3<f64> {
+        match self {
+            Wind::None => Vector3::zeros(),
+            Wind::Constant(v) => *v,
+            Wind::Sinusoidal { mean, amplitude, omega, phase } => {
+                mean + amplitude * (omega * t + phase).sin()
+            }
+            Wind::Gusts { mean, axes } => {
+                let mut v = *mean;
+                for (a, comps) in axes.iter().enumerate() {
+                    v[a] += comps.iter().map(|c| c.amplitude * (c.omega * t + c.phase).sin()).sum::<f64>();
+                }
+                v
+            }
+        }
+    }
+}
+
+impl TryFrom<WindConfig> for Wind {
+    type Error = DynamicsError;
+
+    fn try_from(cfg: WindConfig) -> Result<Self, DynamicsError> {
+        let mut v = Validator::new();
+        let finite3 = |v: &mut Validator, name: &str, a: &[f64; 3]| {
+            for (i, x) in a.iter().enumerate() {
+                v.finite(&format!("wind.{name}[{i}]"), *x);
+            }
+        };
+        let wind = match cfg {
+            WindConfig::None => Wind::None,
+            WindConfig::Constant { velocity_m_s } => {
+                finite3(&mut v, "velocity_m_s", &velocity_m_s);
+                Wind::Constant(velocity_m_s.into())
+            }
+            WindConfig::Sinusoidal { mean_m_s, amplitude_m_s, period_s, phase_rad } => {
+                finite3(&mut v, "mean_m_s", &mean_m_s);
+                finite3(&mut v, "amplitude_m_s", &amplitude_m_s);
+                v.positive("wind.period_s", period_s);
+                v.finite("wind.phase_rad", phase_rad);
+                Wind::Sinusoidal {
+                    mean: mean_m_s.into(),
+                    amplitude: amplitude_m_s.into(),
+                    omega: std::f64::consts::TAU / period_s,
+                    phase: phase_rad,
+                }
+            }
+            WindConfig::Gusts { mean_m_s, intensity_m_s, min_period_s, max_period_s, components, seed } => {
+                finite3(&mut v, "mean_m_s", &mean_m_s);
+                for (i, x) in intensity_m_s.iter().enumerate() {
+                    v.non_negative(&format!("wind.intensity_m_s[{i}]"), *x);
+                }
+                v.positive("wind.min_period_s", min_period_s);
+                v.check(
+                    max_period_s.is_finite() && max_period_s >= min_period_s,
+                    "wind.max_period_s",
+                    max_period_s,
+                    format!(">= wind.min_period_s ({min_period_s})"),
+                );
+                v.check((1..=1000).contains(&components), "wind.components", components, "1 to 1000");
+                std::mem::take(&mut v).finish()?;
+                let mut rng = ChaCha8Rng::seed_from_u64(seed);
+                let axes = Box::new(std::array::from_fn(|a| {
+                    // Equal amplitudes: the variance of a sum of K unit sinusoids is K/2.
+                    let amp = intensity_m_s[a] * (2.0 / components as f64).sqrt();
+                    (0..components)
+                        .map(|_| {
+                            let period = rng.random_range(min_period_s..=max_period_s);
+                            let phase = rng.random_range(0.0..std::f64::consts::TAU);
+                            GustComponent { amplitude: amp, omega: std::f64::consts::TAU / period, phase }
+                        })
+                        .collect()
+                }));
+                Wind::Gusts { mean: mean_m_s.into(), axes }
+            }
+        };
+        v.finish()?;
+        Ok(wind)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn gusts(seed: u64) -> Wind {
+        Wind::try_from(WindConfig::Gusts {
+            mean_m_s: [1.0, 0.0, 0.0],
+            intensity_m_s: [0.5, 0.5, 0.2],
+            min_period_s: 0.5,
+            max_period_s: 5.0,
+            components: 32,
+            seed,
+        })
+        .unwrap()
+    }
+
+    #[test]
+    fn gusts_are_seeded_and_have_the_set_intensity() {
+        let (a, b, c) = (gusts(7), gusts(7), gusts(8));
+        assert_eq!(a.velocity(3.3), b.velocity(3.3));
+        assert_ne!(a.velocity(3.3), c.velocity(3.3));
+        let n = 200_000;
+        let (mut s, mut s2) = (0.0, 0.0);
+        for k in 0..n {
+            let vx = a.velocity(k as f64 * 0.01).x;
+            s += vx;
+            s2 += vx * vx;
+        }
+        let mean = s / n as f64;
+        let std = (s2 / n as f64 - mean * mean).sqrt();
+        assert!((mean - 1.0).abs() < 0.05, "{mean}");
+        assert!((std - 0.5).abs() < 0.05, "{std}");
+    }
+
+    #[test]
+    fn bad_gust_config_names_fields() {
+        let err = Wind::try_from(WindConfig::Gusts {
+            mean_m_s: [0.0; 3],
+            intensity_m_s: [-1.0, 0.0, 0.0],
+            min_period_s: 2.0,
+            max_period_s: 1.0,
+            components: 0,
+            seed: 0,
+        })
+        .unwrap_err()
+        .to_string();
+        for f in ["wind.intensity_m_s[0]", "wind.max_period_s", "wind.components"] {
+            assert!(err.contains(f), "{err}");
+        }
+    }
+}

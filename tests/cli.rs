@@ -1,0 +1,134 @@
+//! End-to-end checks of the `quadpinn` program: good runs write what they promise, bad input gives
+//! a readable error that names the file, the line or field and the allowed range.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+fn quadpinn(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_quadpinn")).args(args).output().expect("the binary runs")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("quadpinn-cli-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+const VEHICLE: &str = include_str!("../configs/vehicles/paper.toml");
+
+#[test]
+fn simulate_writes_one_row_per_tick() {
+    let dir = scratch("ok");
+    let out = dir.join("traj.csv");
+    let o = quadpinn(&["simulate", "--duration", "6", "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = std::fs::read_to_string(&out).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(lines.next(), Some("t,x,y,z,roll,pitch,yaw,vx,vy,vz,p,q,r"));
+    let rows: Vec<Vec<f64>> = lines.map(|l| l.split(',').map(|c| c.parse().unwrap()).collect()).collect();
+    assert_eq!(rows.len(), 1201);
+    assert_eq!(rows[0], vec![0.0; 13]);
+    assert_eq!(rows[1200][0], 6.0);
+    // The demo file climbs, rolls and yaws: the vehicle must have moved.
+    assert!(rows[1200][3] > 0.5 && rows[1200][6].abs() > 0.1, "{:?}", rows[1200]);
+}
+
+#[test]
+fn integrators_agree_on_the_demo() {
+    let dir = scratch("integrators");
+    let mut finals = Vec::new();
+    for integ in ["rk4", "dopri5"] {
+        let out = dir.join(format!("{integ}.csv"));
+        let o =
+            quadpinn(&["simulate", "--integrator", integ, "--duration", "3", "--out", out.to_str().unwrap()]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let text = std::fs::read_to_string(&out).unwrap();
+        let last: Vec<f64> = text.lines().last().unwrap().split(',').map(|c| c.parse().unwrap()).collect();
+        finals.push(last);
+    }
+    for (c, (a, b)) in finals[0].iter().zip(&finals[1]).enumerate().skip(1) {
+        assert!((a - b).abs() < 1e-7, "column {c}: {a} vs {b}");
+    }
+}
+
+fn expect_error(args: &[&str], needles: &[&str]) {
+    let o = quadpinn(args);
+    let e = stderr(&o);
+    assert!(!o.status.success(), "expected failure for {args:?}");
+    assert!(!e.contains("panicked"), "{e}");
+    for n in needles {
+        assert!(e.contains(n), "missing `{n}` in:\n{e}");
+    }
+}
+
+#[test]
+fn bad_vehicle_files_are_named() {
+    let dir = scratch("vehicle");
+    let cases: [(&str, String, &[&str]); 5] = [
+        ("neg-mass", VEHICLE.replace("mass_kg = 1.2", "mass_kg = -1.2"), &["mass_kg", "> 0"]),
+        ("nan-mass", VEHICLE.replace("mass_kg = 1.2", "mass_kg = nan"), &["mass_kg", "NaN"]),
+        (
+            "inertia",
+            VEHICLE.replace("[0.0123, 0.0123, 0.0224]", "[0.0123, -0.1, 0.0224]"),
+            &["inertia_kg_m2[1]", "> 0"],
+        ),
+        (
+            "limits",
+            VEHICLE.replace("speed_min_rad_s = 75.0", "speed_min_rad_s = 925.0"),
+            &["speed_min_rad_s", "< rotors.speed_max_rad_s"],
+        ),
+        (
+            "unknown",
+            VEHICLE.replace("gyroscopic = true", "gyroscopic = true\nspin = 1"),
+            &["unknown field", "spin"],
+        ),
+    ];
+    for (name, text, needles) in cases {
+        let path = dir.join(format!("{name}.toml"));
+        std::fs::write(&path, text).unwrap();
+        let mut n = needles.to_vec();
+        let p = path.to_str().unwrap().to_string();
+        n.push(&p);
+        expect_error(&["simulate", "--vehicle", &p, "--out", dir.join("t.csv").to_str().unwrap()], &n);
+    }
+    let path = dir.join("type.toml");
+    std::fs::write(&path, VEHICLE.replace("mass_kg = 1.2", "mass_kg = \"1.2\"")).unwrap();
+    expect_error(&["simulate", "--vehicle", path.to_str().unwrap()], &["mass_kg", "line 5"]);
+}
+
+#[test]
+fn bad_rotor_files_name_the_line() {
+    let dir = scratch("csv");
+    let cases: [(&str, &str, &[&str]); 4] = [
+        ("missing", "t_start,w1,w2,w3\n0,500,500,500\n", &["line 1", "missing column `w4`"]),
+        (
+            "nonnum",
+            "t_start,w1,w2,w3,w4\n0,500,500,500,500\n1,500,abc,500,500\n",
+            &["line 3", "`w2`", "not a number"],
+        ),
+        (
+            "decreasing",
+            "t_start,w1,w2,w3,w4\n0,500,500,500,500\n2,500,500,500,500\n1,500,500,500,500\n",
+            &["line 4", "does not increase"],
+        ),
+        ("negative", "t_start,w1,w2,w3,w4\n0,500,500,-3,500\n", &["line 2", "w3", ">= 0"]),
+    ];
+    for (name, text, needles) in cases {
+        let path = dir.join(format!("{name}.csv"));
+        std::fs::write(&path, text).unwrap();
+        let p = path.to_str().unwrap().to_string();
+        let mut n = needles.to_vec();
+        n.push(&p);
+        expect_error(&["simulate", "--rotor-speeds", &p, "--out", dir.join("t.csv").to_str().unwrap()], &n);
+    }
+}
+
+#[test]
+fn bad_options_are_named() {
+    expect_error(&["simulate", "--substep-s", "0.01"], &["substep_s", "tick period"]);
+    expect_error(&["simulate", "--duration=-1"], &["duration_s", "> 0"]);
+}
