@@ -307,10 +307,7 @@ fn adam_and_adamw_follow_the_textbook_equations() {
                 );
             }
         }
-        assert!(
-            got[1].iter().zip([-1.0, 1.5]).all(|(a, b)| ((a - b) as f64).abs() > 0.04),
-            "first step is about lr"
-        );
+        assert!(got[1].iter().zip([-1.0, 1.5]).all(|(a, b)| (a - b).abs() > 0.04), "first step is about lr");
     }
 }
 
