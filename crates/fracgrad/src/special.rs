@@ -116,7 +116,7 @@ mod tests {
     fn gamma_reference_values() {
         assert_relative_eq!(gamma(0.5), 1.7724538509055159, max_relative = 1e-15);
         assert_relative_eq!(gamma(5.0), 24.0, max_relative = 1e-15);
-        assert_relative_eq!(ln_gamma(100.0), 359.13420536957540, max_relative = 1e-14);
+        assert_relative_eq!(ln_gamma(100.0), 359.1342053695754, max_relative = 1e-14);
         assert_eq!(rgamma(-2.0), 0.0);
     }
 
