@@ -1,7 +1,8 @@
 //! # experiments
 //!
 //! The top of the quadpinn stack: what the `quadpinn` program and `cargo xtask` run. So far it
-//! replays logged rotor commands through the plant ([`replay`]); later issues add the star
+//! replays logged rotor commands through the plant ([`replay`]) and tabulates the optimizers on
+//! classical test functions ([`optbench`]); later issues add the star
 //! trajectory, the controllers' flights, the metrics, the tables and the ablation grid.
 //!
 //! ```
@@ -19,6 +20,7 @@
 //! ```
 
 pub mod error;
+pub mod optbench;
 pub mod replay;
 
 pub use error::ExperimentError;

@@ -1,5 +1,6 @@
 //! One step of each optimizer on 1e5 and 1e6 parameters, next to a STREAM-style triad that
-//! measures the memory bandwidth the steps are bounded by.
+//! measures the memory bandwidth the steps are bounded by (at the same sizes, and at 1e7
+//! elements for main memory).
 //!
 //! Run: `cargo bench -p fracgrad --bench optimizers`. Criterion's "thrpt" is in bytes per second,
 //! counting each array element read or written once per step (the gradient is read twice: the
@@ -56,6 +57,19 @@ fn bench_precision<F: Real>(c: &mut Criterion, label: &str) {
             })
         });
     }
+    // DRAM bandwidth: a working set far beyond the caches.
+    let n = 10_000_000;
+    let (mut a, bv, cv) = (vec![F::zero(); n], vec![F::one(); n], vec![F::one(); n]);
+    let s = F::of(0.5);
+    g.throughput(Throughput::Bytes(3 * bytes * n as u64));
+    g.bench_function(BenchmarkId::new("triad", n), |b| {
+        b.iter(|| {
+            for ((x, y), z) in a.iter_mut().zip(&bv).zip(&cv) {
+                *x = *y + s * *z;
+            }
+            black_box(&mut a);
+        })
+    });
     g.finish();
 }
 

@@ -339,3 +339,34 @@ fn f32_and_f64_reach_the_same_minimum() {
         assert!((a.params[0] - 1.0).abs() < 1e-5 && (b.params[0] as f64 - 1.0).abs() < 1e-3, "{kind:?}");
     }
 }
+
+#[test]
+fn vectorized_loops_match_the_per_parameter_direction() {
+    // The step's specialised loops against `phi` and the momentum recurrence written out.
+    for alpha in [1.5, 0.7] {
+        for kind in KINDS {
+            let o = FracGd::new(FracConfig { alpha, lr: 1e-3, momentum: 0.9, ..FracConfig::of_kind(kind) })
+                .unwrap();
+            let mut x: Vec<f32> = (0..37).map(|i| (i as f32 - 18.0) * 0.07).collect();
+            let mut y = x.clone();
+            let (mut s, mut b, mut gp) = (o.init(x.len()), vec![0.0f32; 37], vec![0.0f32; 37]);
+            let grad = |x: &[f32]| x.iter().map(|v| 2.0 * v - 0.3).collect::<Vec<f32>>();
+            for t in 0..50 {
+                let g = grad(&x);
+                o.step(1e-3, &mut x, &g, &mut s).unwrap();
+                let g = grad(&y);
+                for i in 0..37 {
+                    let prev = if t == 0 { g[i] } else { gp[i] };
+                    let phi = o.phi(y[i], g[i], prev);
+                    gp[i] = g[i];
+                    b[i] = if t == 0 { phi } else { 0.9 * b[i] + 1.0 * phi };
+                    y[i] -= 1e-3 * b[i];
+                }
+                assert!(
+                    x.iter().zip(&y).all(|(a, c)| a.to_bits() == c.to_bits()),
+                    "{kind:?} alpha {alpha} step {t}"
+                );
+            }
+        }
+    }
+}

@@ -251,21 +251,81 @@ impl FracGd {
         if k.unit {
             return g;
         }
-        let r = (theta - k.a).abs().max(k.rho).min(k.r_max);
+        let r = k.clamp_r(theta);
         let m = if k.sqrt_form { k.c / r.sqrt() } else { k.c * r.powf(k.one_minus_alpha) };
         match self.cfg.kind {
             FracKind::RiemannLiouville => m * g,
             FracKind::GrunwaldLetnikov if self.hist_w.is_empty() => k.c_n * m * g,
             FracKind::GrunwaldLetnikov => m * hist_sum,
-            FracKind::Caputo => {
-                let bound = k.zeta * g.abs();
-                m * (g + (k.kappa * (g - g_prev)).max(-bound).min(bound))
-            }
+            FracKind::Caputo => k.caputo(m, g, g_prev),
         }
     }
 }
 
+/// The heavy-ball settings of one step, rounded to `F`.
+#[derive(Clone, Copy)]
+struct Heavy<F> {
+    lr: F,
+    mu: F,
+    omt: F,
+    wd: F,
+    first: bool,
+    has_m: bool,
+    nest: bool,
+    decay: bool,
+}
+
+impl<F: Real> Heavy<F> {
+    #[inline(always)]
+    fn apply(&self, phi: F, b: &mut F) -> F {
+        heavy_ball(phi, b, self.first, self.mu, self.omt, self.nest, self.has_m)
+    }
+
+    /// One pass over the parameters with the direction `dir(theta, g)`. The usual settings
+    /// (momentum without Nesterov or weight decay, past the first step) get a loop without
+    /// branches, which vectorizes; the others the same arithmetic with the branches in the loop.
+    #[inline(always)]
+    fn sweep(&self, params: &mut [F], grad: &[F], buffer: &mut [F], dir: impl Fn(F, F) -> F) {
+        let Heavy { lr, mu, omt, wd, first, has_m, nest, decay } = *self;
+        if !first && has_m && !nest && !decay {
+            for ((p, &g), b) in params.iter_mut().zip(grad).zip(buffer.iter_mut()) {
+                let theta = *p;
+                *b = mu * *b + omt * dir(theta, g);
+                *p = theta - lr * *b;
+            }
+            return;
+        }
+        for ((p, &g0), b) in params.iter_mut().zip(grad).zip(buffer.iter_mut()) {
+            let theta = *p;
+            let g = if decay { g0 + wd * theta } else { g0 };
+            let u = heavy_ball(dir(theta, g), b, first, mu, omt, nest, has_m);
+            *p = theta - lr * u;
+        }
+    }
+}
+
+impl<F: Real> Consts<F> {
+    /// The CFGD direction `m (g + clip(kappa (g - g_prev), -zeta |g|, zeta |g|))`, the clip as selects.
+    #[inline(always)]
+    fn caputo(&self, m: F, g: F, g_prev: F) -> F {
+        let bound = self.zeta * g.abs();
+        let c = self.kappa * (g - g_prev);
+        let c = if c < -bound { -bound } else { c };
+        let c = if c > bound { bound } else { c };
+        m * (g + c)
+    }
+
+    /// `clamp(|theta - a|, rho, R)` as two selects.
+    #[inline(always)]
+    fn clamp_r(&self, theta: F) -> F {
+        let d = (theta - self.a).abs();
+        let d = if d < self.rho { self.rho } else { d };
+        if d > self.r_max { self.r_max } else { d }
+    }
+}
+
 /// Per-step constants rounded to `F` once.
+#[derive(Clone, Copy)]
 struct Consts<F> {
     unit: bool,
     sqrt_form: bool,
@@ -320,6 +380,56 @@ impl<F: Real> Optimizer<F> for FracGd {
         let kh = self.hist_w.len();
         let slot = if kh > 0 { state.t % kh } else { 0 };
         let filled = (state.t + 1).min(kh);
+        let hb = Heavy { lr: lr_f, mu, omt, wd, first, has_m, nest, decay };
+        if kh == 0 && cfg.second_moment.is_none() {
+            // The common forms, with the choice of direction made once, outside the loop, so that
+            // the loop vectorizes. Bitwise the same arithmetic as `direction`.
+            let r = move |theta: F| k.clamp_r(theta);
+            match (k.unit, k.sqrt_form, cfg.kind) {
+                (true, _, _) => hb.sweep(params, grad, &mut state.buffer, |_, g| g),
+                (false, true, FracKind::RiemannLiouville) => {
+                    hb.sweep(params, grad, &mut state.buffer, |t, g| k.c / r(t).sqrt() * g)
+                }
+                (false, true, FracKind::GrunwaldLetnikov) => {
+                    hb.sweep(params, grad, &mut state.buffer, |t, g| k.c_n * (k.c / r(t).sqrt()) * g)
+                }
+                (false, false, FracKind::RiemannLiouville) => {
+                    hb.sweep(params, grad, &mut state.buffer, |t, g| k.c * r(t).powf(k.one_minus_alpha) * g)
+                }
+                (false, false, FracKind::GrunwaldLetnikov) => {
+                    hb.sweep(params, grad, &mut state.buffer, |t, g| {
+                        k.c_n * (k.c * r(t).powf(k.one_minus_alpha)) * g
+                    })
+                }
+                (false, true, FracKind::Caputo) if !first && has_m && !nest && !decay => {
+                    // The usual settings at the spec's order: a branch-free loop.
+                    for (((p, &g), b), gp) in
+                        params.iter_mut().zip(grad).zip(state.buffer.iter_mut()).zip(state.g_prev.iter_mut())
+                    {
+                        let theta = *p;
+                        let phi = k.caputo(k.c / r(theta).sqrt(), g, *gp);
+                        *gp = g;
+                        *b = mu * *b + omt * phi;
+                        *p = theta - lr_f * *b;
+                    }
+                }
+                (false, _, FracKind::Caputo) => {
+                    let gp = &mut state.g_prev;
+                    for (((p, &g0), b), gp) in
+                        params.iter_mut().zip(grad).zip(state.buffer.iter_mut()).zip(gp)
+                    {
+                        let theta = *p;
+                        let g = if decay { g0 + wd * theta } else { g0 };
+                        let prev = if first { g } else { *gp };
+                        *gp = g;
+                        let u = hb.apply(self.direction(&k, theta, g, prev, g), b);
+                        *p = theta - lr_f * u;
+                    }
+                }
+            }
+            state.t += 1;
+            return Ok(StepInfo { grad_norm });
+        }
         let sm = cfg.second_moment.map(|(b2, eps)| {
             (F::of(b2), F::of(1.0 - b2), F::of((1.0 - b2.powi(state.t as i32 + 1)).sqrt()), F::of(eps))
         });
@@ -339,7 +449,7 @@ impl<F: Real> Optimizer<F> for FracGd {
             if caputo {
                 state.g_prev[i] = g;
             }
-            let mut u = heavy_ball(phi, &mut state.buffer[i], first, mu, omt, nest, has_m);
+            let mut u = hb.apply(phi, &mut state.buffer[i]);
             if let Some((b2, b2c, bc2_sqrt, eps)) = sm {
                 let v = &mut state.v[i];
                 *v = b2 * *v + b2c * phi * phi;

@@ -120,17 +120,34 @@ pub trait Optimizer<F: Real> {
     ) -> Result<StepInfo, Divergence>;
 }
 
-/// Index of the first non-finite entry and the f64 norm, in one pass.
+/// The f64 norm of the gradient, or the index of its first non-finite entry.
+///
+/// The sum of squares runs in eight interleaved f64 accumulators (a fixed order, so the result
+/// does not depend on anything but the data) instead of one dependent chain, which vectorizes.
+/// Only when the sum is not finite is the slice searched for the offending entry; a finite
+/// gradient whose squares overflow f64 gets an infinite norm, not a divergence.
 pub(crate) fn scan<F: Real>(grad: &[F]) -> Result<f64, usize> {
-    let mut s = 0.0f64;
-    for (i, g) in grad.iter().enumerate() {
-        let g = g.f64();
-        if !g.is_finite() {
-            return Err(i);
+    let mut acc = [0.0f64; 8];
+    let chunks = grad.chunks_exact(8);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for (a, g) in acc.iter_mut().zip(c) {
+            let g = g.f64();
+            *a += g * g;
         }
-        s += g * g;
     }
-    Ok(s.sqrt())
+    for (a, g) in acc.iter_mut().zip(rest) {
+        let g = g.f64();
+        *a += g * g;
+    }
+    let sum = ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]));
+    if sum.is_finite() {
+        return Ok(sum.sqrt());
+    }
+    match grad.iter().position(|g| !g.is_finite()) {
+        Some(i) => Err(i),
+        None => Ok(f64::INFINITY),
+    }
 }
 
 /// Panics with a clear message when the slices do not match the state.
