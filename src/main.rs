@@ -24,8 +24,66 @@ struct Cli {
 enum Command {
     /// Replay piecewise-constant rotor speed commands from a hover at the origin and write the trajectory
     Simulate(SimulateArgs),
+    /// Fly a controller file along a trajectory and print the paper's error metrics
+    Fly(FlyArgs),
+    /// Tune a controller file's gains (and FOPID orders) by coordinate search under the robustness constraint
+    Tune(TuneArgs),
     /// Minimize classical test functions with every optimizer from seeded random starts and print a Markdown table
     Optbench(OptbenchArgs),
+}
+
+#[derive(clap::Args)]
+struct FlyArgs {
+    /// Controller file (TOML); default: configs/controllers/pid-reference.toml (compiled in)
+    #[arg(long)]
+    controller: Option<PathBuf>,
+    /// Experiment config with the trajectory and rates; default: configs/star.toml (compiled in)
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Vehicle parameters (TOML); default: the paper's vehicle (compiled in)
+    #[arg(long)]
+    vehicle: Option<PathBuf>,
+    /// Extra command latency, s
+    #[arg(long, default_value_t = 0.0)]
+    latency_s: f64,
+    /// Factor on the motor time constant (1.5: motors 1.5x slower)
+    #[arg(long, default_value_t = 1.0)]
+    motor_slowdown: f64,
+    /// Write the flown trajectory as CSV here
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum KnobSet {
+    /// Every gain of the cascade
+    Gains,
+    /// Every gain and the fractional orders of the velocity and rate loops (FOPID files)
+    GainsAndOrders,
+    /// Only the fractional orders
+    Orders,
+}
+
+#[derive(clap::Args)]
+struct TuneArgs {
+    /// Starting controller file (TOML)
+    #[arg(long)]
+    from: PathBuf,
+    /// Where to write the tuned controller file
+    #[arg(long)]
+    out: PathBuf,
+    /// Experiment config with the trajectory and rates; default: configs/star.toml (compiled in)
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// What to tune
+    #[arg(long, value_enum, default_value_t = KnobSet::Gains)]
+    knobs: KnobSet,
+    /// Evaluation budget (each evaluation flies the trajectory twice)
+    #[arg(long, default_value_t = 400)]
+    max_evals: usize,
+    /// Name written into the tuned file
+    #[arg(long)]
+    name: Option<String>,
 }
 
 #[derive(clap::Args)]
@@ -96,6 +154,8 @@ fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Simulate(args) => simulate(args),
         Command::Optbench(args) => optbench(args),
+        Command::Fly(args) => fly(args),
+        Command::Tune(args) => tune(args),
     }
 }
 
@@ -155,6 +215,139 @@ fn simulate(args: SimulateArgs) -> Result<()> {
         last.state[idx::EULER + 2],
     );
     eprintln!("wrote {}", args.out.display());
+    Ok(())
+}
+
+fn fly(args: FlyArgs) -> Result<()> {
+    use experiments::config::{ExperimentConfig, STAR_TOML};
+    use experiments::flight::{AXES, Perturbation, fly};
+    use experiments::trajectory::Path;
+    let (vehicle_text, vehicle_name) = read_or_default(&args.vehicle, PAPER_VEHICLE_TOML)?;
+    let vehicle =
+        Vehicle::from_toml(&vehicle_text).with_context(|| format!("vehicle file {vehicle_name}"))?;
+    let (cfg_text, cfg_name) = read_or_default(&args.config, STAR_TOML)?;
+    let cfg =
+        ExperimentConfig::from_toml(&cfg_text).with_context(|| format!("experiment config {cfg_name}"))?;
+    let path = Path::new(&cfg.trajectory).with_context(|| format!("experiment config {cfg_name}"))?;
+    let (ctl_text, ctl_name) = read_or_default(&args.controller, control_pid::cascade::REFERENCE_PID_TOML)?;
+    let opts = cfg.sim.options();
+    opts.validate().with_context(|| format!("experiment config {cfg_name}, [sim]"))?;
+    let cascade = control_pid::Cascade::from_toml(&ctl_text, &vehicle, 1.0 / opts.tick_hz)
+        .with_context(|| format!("controller file {ctl_name}"))?;
+    if !(args.latency_s.is_finite() && args.latency_s >= 0.0) {
+        bail!("`--latency-s` = {} is invalid: expected a finite number >= 0", args.latency_s);
+    }
+    if !(args.motor_slowdown.is_finite() && args.motor_slowdown > 0.0) {
+        bail!("`--motor-slowdown` = {} is invalid: expected a finite number > 0", args.motor_slowdown);
+    }
+    let pert = Perturbation { latency_s: args.latency_s, motor_slowdown: args.motor_slowdown };
+    let start = Instant::now();
+    let flight = fly(&cascade, &vehicle, &path, &opts, pert).context("flight stopped")?;
+    let wall = start.elapsed().as_secs_f64();
+    println!("| axis | MAE | MSE | ISE | max |");
+    println!("| --- | --- | --- | --- | --- |");
+    for (name, a) in AXES.iter().zip(&flight.metrics.axes) {
+        println!("| {name} | {:.4e} | {:.4e} | {:.4e} | {:.4e} |", a.mae, a.mse, a.ise, a.max);
+    }
+    eprintln!(
+        "{}: {:.1} s flown in {:.3} s, {} of {} ticks with rotor clipping",
+        cascade.raw().name,
+        path.duration(),
+        wall,
+        flight.clipped_ticks,
+        flight.record.samples.len()
+    );
+    if let Some(out) = &args.out {
+        write_atomically(out, |f| Ok(write_trajectory_csv(f, &flight.record)?))?;
+        eprintln!("wrote {}", out.display());
+    }
+    Ok(())
+}
+
+fn git_revision() -> String {
+    std::process::Command::new("git")
+        .args(["rev-parse", "--short", "HEAD"])
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .map_or_else(|| "unknown".to_string(), |o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+}
+
+fn tune(args: TuneArgs) -> Result<()> {
+    use experiments::config::{ExperimentConfig, STAR_TOML};
+    use experiments::trajectory::Path;
+    use experiments::tune::{gain_knobs, order_knobs, tune};
+    if args.max_evals == 0 {
+        bail!("`--max-evals` = 0 is invalid: expected at least 1");
+    }
+    let vehicle = Vehicle::paper();
+    let (cfg_text, cfg_name) = read_or_default(&args.config, STAR_TOML)?;
+    let cfg =
+        ExperimentConfig::from_toml(&cfg_text).with_context(|| format!("experiment config {cfg_name}"))?;
+    let path = Path::new(&cfg.trajectory).with_context(|| format!("experiment config {cfg_name}"))?;
+    let opts = cfg.sim.options();
+    let text =
+        std::fs::read_to_string(&args.from).with_context(|| format!("reading {}", args.from.display()))?;
+    let start = control_pid::RawCascade::from_toml(&text)
+        .with_context(|| format!("controller file {}", args.from.display()))?;
+    control_pid::Cascade::new(start.clone(), &vehicle, 1.0 / opts.tick_hz)
+        .with_context(|| format!("controller file {}", args.from.display()))?;
+    let knobs = match args.knobs {
+        KnobSet::Gains => gain_knobs(),
+        KnobSet::Orders => order_knobs(),
+        KnobSet::GainsAndOrders => gain_knobs().into_iter().chain(order_knobs()).collect(),
+    };
+    let bar = indicatif::ProgressBar::new(args.max_evals as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{bar:40} {pos}/{len} evaluations, best cost {msg} ({elapsed})",
+        )
+        .expect("valid template"),
+    );
+    let t0 = Instant::now();
+    let result = tune(&start, &knobs, &vehicle, &path, &opts, args.max_evals, |n, v, c| {
+        bar.set_position(n as u64);
+        bar.set_message(format!("{c:.4e} (margin violation {v} ticks)"));
+    })?;
+    bar.finish_and_clear();
+    let mut best = result.best.clone();
+    best.name = args.name.clone().unwrap_or_else(|| format!("{}-tuned", start.name));
+    best.provenance = format!(
+        "tuned by `quadpinn tune --from {} --knobs {} --max-evals {}` on {} (git {}): cost {:.4e} -> {:.4e} in {} evaluations; every kept candidate flew cleanly with 2 ms extra latency and 1.5x slower motors; clipped ticks at 3 ms and 1.5x: {}",
+        args.from.display(),
+        match args.knobs {
+            KnobSet::Gains => "gains",
+            KnobSet::Orders => "orders",
+            KnobSet::GainsAndOrders => "gains-and-orders",
+        },
+        args.max_evals,
+        cfg_name,
+        git_revision(),
+        result.start_cost,
+        result.evaluation.cost,
+        result.evaluations,
+        result.evaluation.margin_violation
+    );
+    let text = toml::to_string(&best).context("serializing the tuned controller")?;
+    write_atomically(&args.out, |f| {
+        use std::io::Write;
+        Ok(f.write_all(text.as_bytes())?)
+    })?;
+    let m = &result.evaluation.nominal.metrics.axes;
+    eprintln!(
+        "cost {:.4e} -> {:.4e} in {} evaluations ({:.1} s); MAE x {:.3e} y {:.3e} z {:.3e} m, roll {:.3e} pitch {:.3e} yaw {:.3e} rad; wrote {}",
+        result.start_cost,
+        result.evaluation.cost,
+        result.evaluations,
+        t0.elapsed().as_secs_f64(),
+        m[0].mae,
+        m[1].mae,
+        m[2].mae,
+        m[3].mae,
+        m[4].mae,
+        m[5].mae,
+        args.out.display()
+    );
     Ok(())
 }
 

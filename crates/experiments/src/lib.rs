@@ -19,8 +19,12 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
+pub mod config;
 pub mod error;
+pub mod flight;
 pub mod optbench;
 pub mod replay;
+pub mod trajectory;
+pub mod tune;
 
 pub use error::ExperimentError;

@@ -1,0 +1,291 @@
+//! Gain tuning by coordinate search, with the robustness constraint that keeps a noise-free,
+//! delay-free simulation from rewarding gain without limit.
+//!
+//! A candidate is admissible only if it flies the trajectory cleanly (no rotor clipping, every
+//! position error below 0.5 m) nominally and with [`Perturbation::ROBUSTNESS`] (2 ms of extra
+//! command latency and 1.5x slower motors), and if the summed x, y, z MAE with that perturbation
+//! stays within 1.5x the nominal one plus 1 mm (the slack keeps near-perfect feedforward flights,
+//! whose nominal error is a fraction of a millimetre, admissible). Admissible candidates are
+//! ranked first by their *margin violation*, the number of clipped ticks with
+//! [`Perturbation::MARGIN`] (3 ms, 1.5x slower), then by their cost, the nominal
+//! `mean(MAE x, MAE y) + MAE z + mean(MAE roll, MAE pitch) + MAE yaw` (metres and radians, both
+//! of order 1e-2 here). Without the margin the search walks to the edge of stability: the first version of
+//! this command found gains that passed at 2 ms and crashed at 3 ms.
+//!
+//! The search: for each knob in turn try one step up and one down (gains: times and divided by a
+//! factor, starting at 1.5; orders: plus and minus 0.1, within [0.5, 1.5]); keep any improvement;
+//! when a whole round improves nothing, shrink the steps (factor to its square root, order step
+//! halved); stop after `max_evals` evaluations or when the steps are small. Deterministic: the same
+//! start gives the same result.
+
+use control_pid::{Cascade, RawCascade};
+use quad_dynamics::{SimOptions, Vehicle};
+
+use crate::flight::{Flight, Perturbation, fly};
+use crate::trajectory::Path;
+
+/// What a knob moves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum KnobKind {
+    /// A non-negative gain, moved multiplicatively (from `seed` when it is zero).
+    Gain,
+    /// A fractional order in [0.5, 1.5], moved additively.
+    Order,
+}
+
+/// One tunable quantity of a controller file (several entries moved together, such as x and y).
+#[derive(Clone, Copy)]
+pub struct Knob {
+    /// Name, as in the file (`velocity.kp[x,y]`).
+    pub name: &'static str,
+    /// Kind.
+    pub kind: KnobKind,
+    /// Value tried when the current value is zero.
+    pub seed: f64,
+    get: fn(&RawCascade) -> f64,
+    set: fn(&mut RawCascade, f64),
+}
+
+impl std::fmt::Debug for Knob {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Knob({})", self.name)
+    }
+}
+
+macro_rules! knob {
+    ($name:expr, $kind:expr, $seed:expr, |$c:ident| $field:expr, [$($i:expr),+]) => {
+        Knob {
+            name: $name,
+            kind: $kind,
+            seed: $seed,
+            get: |$c: &RawCascade| { let v: [f64; 3] = $field; v[[$($i),+][0]] },
+            set: |$c: &mut RawCascade, x: f64| { let mut v: [f64; 3] = $field; $( v[$i] = x; )+ $field = v; },
+        }
+    };
+}
+
+fn order_get(o: &Option<[f64; 3]>) -> f64 {
+    o.map_or(1.0, |v| v[0])
+}
+
+/// The gains of the cascade (x and y moved together; roll and pitch together).
+pub fn gain_knobs() -> Vec<Knob> {
+    use KnobKind::Gain;
+    vec![
+        knob!("position.kp[x,y]", Gain, 1.0, |c| c.position.kp, [0, 1]),
+        knob!("position.kp[z]", Gain, 1.0, |c| c.position.kp, [2]),
+        knob!("velocity.kp[x,y]", Gain, 5.0, |c| c.velocity.kp, [0, 1]),
+        knob!("velocity.kp[z]", Gain, 4.0, |c| c.velocity.kp, [2]),
+        knob!("velocity.ki[x,y]", Gain, 0.5, |c| c.velocity.ki, [0, 1]),
+        knob!("velocity.ki[z]", Gain, 0.5, |c| c.velocity.ki, [2]),
+        knob!("velocity.kd[x,y]", Gain, 0.5, |c| c.velocity.kd, [0, 1]),
+        knob!("velocity.kd[z]", Gain, 0.5, |c| c.velocity.kd, [2]),
+        knob!("attitude.kp[roll,pitch]", Gain, 8.0, |c| c.attitude.kp, [0, 1]),
+        knob!("attitude.kp[yaw]", Gain, 8.0, |c| c.attitude.kp, [2]),
+        knob!("rate.kp[p,q]", Gain, 1.5, |c| c.rate.kp, [0, 1]),
+        knob!("rate.kp[r]", Gain, 1.0, |c| c.rate.kp, [2]),
+        knob!("rate.kd[p,q]", Gain, 0.04, |c| c.rate.kd, [0, 1]),
+        knob!("rate.kd[r]", Gain, 0.1, |c| c.rate.kd, [2]),
+    ]
+}
+
+/// The fractional orders of the velocity and rate loops (for `kind = "fopid"` loops).
+pub fn order_knobs() -> Vec<Knob> {
+    use KnobKind::Order;
+    vec![
+        Knob {
+            name: "velocity.lambda[x,y]",
+            kind: Order,
+            seed: 1.0,
+            get: |c| order_get(&c.velocity.lambda),
+            set: |c, x| set_order(&mut c.velocity.lambda, &[0, 1], x),
+        },
+        Knob {
+            name: "velocity.mu[x,y]",
+            kind: Order,
+            seed: 1.0,
+            get: |c| order_get(&c.velocity.mu),
+            set: |c, x| set_order(&mut c.velocity.mu, &[0, 1], x),
+        },
+        Knob {
+            name: "rate.lambda[p,q]",
+            kind: Order,
+            seed: 1.0,
+            get: |c| order_get(&c.rate.lambda),
+            set: |c, x| set_order(&mut c.rate.lambda, &[0, 1], x),
+        },
+        Knob {
+            name: "rate.mu[p,q]",
+            kind: Order,
+            seed: 1.0,
+            get: |c| order_get(&c.rate.mu),
+            set: |c, x| set_order(&mut c.rate.mu, &[0, 1], x),
+        },
+    ]
+}
+
+fn set_order(o: &mut Option<[f64; 3]>, idx: &[usize], x: f64) {
+    let mut v = o.unwrap_or([1.0; 3]);
+    for &i in idx {
+        v[i] = x;
+    }
+    *o = Some(v);
+}
+
+/// One evaluated candidate.
+#[derive(Debug, Clone)]
+pub struct Evaluation {
+    /// Clipped ticks with [`Perturbation::MARGIN`] (0: the margin holds).
+    pub margin_violation: usize,
+    /// Cost of the nominal flight.
+    pub cost: f64,
+    /// The nominal flight.
+    pub nominal: Flight,
+    /// The flight with [`Perturbation::ROBUSTNESS`].
+    pub perturbed: Flight,
+}
+
+/// The cost of a flight (see the module docs).
+pub fn cost(f: &Flight) -> f64 {
+    let a = &f.metrics.axes;
+    0.5 * (a[0].mae + a[1].mae) + a[2].mae + 0.5 * (a[3].mae + a[4].mae) + a[5].mae
+}
+
+fn clean(f: &Flight) -> bool {
+    f.clipped_ticks == 0 && f.metrics.max_position_axis_error() < 0.5 && cost(f).is_finite()
+}
+
+/// Flies a candidate nominally and perturbed; `None` if it is invalid or does not fly cleanly.
+pub fn evaluate(raw: &RawCascade, vehicle: &Vehicle, path: &Path, opts: &SimOptions) -> Option<Evaluation> {
+    let cascade = Cascade::new(raw.clone(), vehicle, 1.0 / opts.tick_hz).ok()?;
+    let nominal = fly(&cascade, vehicle, path, opts, Perturbation::default()).ok()?;
+    if !clean(&nominal) {
+        return None;
+    }
+    let perturbed = fly(&cascade, vehicle, path, opts, Perturbation::ROBUSTNESS).ok()?;
+    let pos_mae = |f: &Flight| f.metrics.axes[..3].iter().map(|a| a.mae).sum::<f64>();
+    if !clean(&perturbed) || pos_mae(&perturbed) > 1.5 * pos_mae(&nominal) + 1e-3 {
+        return None;
+    }
+    let margin_violation =
+        fly(&cascade, vehicle, path, opts, Perturbation::MARGIN).map_or(usize::MAX, |f| f.clipped_ticks);
+    Some(Evaluation { margin_violation, cost: cost(&nominal), nominal, perturbed })
+}
+
+impl Evaluation {
+    /// Whether `self` ranks before `other`: smaller margin violation, then smaller cost.
+    pub fn better_than(&self, other: &Evaluation) -> bool {
+        (self.margin_violation, self.cost) < (other.margin_violation, other.cost)
+    }
+}
+
+/// The result of a tuning run.
+#[derive(Debug, Clone)]
+pub struct TuneResult {
+    /// The best controller file found.
+    pub best: RawCascade,
+    /// Its evaluation.
+    pub evaluation: Evaluation,
+    /// The starting cost.
+    pub start_cost: f64,
+    /// Evaluations spent.
+    pub evaluations: usize,
+}
+
+/// Error of a tuning run.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TuneError {
+    /// The starting controller does not fly the trajectory cleanly (with and without perturbation).
+    #[error(
+        "the starting controller does not fly cleanly, nominally or with 2 ms latency and 1.5x slower motors (rotor clipping, an error above 0.5 m, or a perturbed error above 1.5x the nominal plus 1 mm): start from gentler gains"
+    )]
+    StartNotClean,
+}
+
+/// Coordinate search from `start` over `knobs` (see the module docs). `progress(evals, cost)` is
+/// called after each evaluation with the best margin violation and cost so far.
+pub fn tune(
+    start: &RawCascade,
+    knobs: &[Knob],
+    vehicle: &Vehicle,
+    path: &Path,
+    opts: &SimOptions,
+    max_evals: usize,
+    mut progress: impl FnMut(usize, usize, f64),
+) -> Result<TuneResult, TuneError> {
+    let mut best = start.clone();
+    let mut best_eval = evaluate(&best, vehicle, path, opts).ok_or(TuneError::StartNotClean)?;
+    let start_cost = best_eval.cost;
+    let (mut factor, mut order_step) = (1.5f64, 0.1f64);
+    let mut evals = 1;
+    'search: while evals < max_evals && factor > 1.01 {
+        let mut improved = false;
+        for knob in knobs {
+            for up in [true, false] {
+                if evals >= max_evals {
+                    break 'search;
+                }
+                let v = (knob.get)(&best);
+                let next = match (knob.kind, up) {
+                    (KnobKind::Gain, true) if v == 0.0 => knob.seed * 0.1,
+                    (KnobKind::Gain, false) if v == 0.0 => continue,
+                    (KnobKind::Gain, true) => v * factor,
+                    (KnobKind::Gain, false) => v / factor,
+                    (KnobKind::Order, true) => (v + order_step).min(1.5),
+                    (KnobKind::Order, false) => (v - order_step).max(0.5),
+                };
+                if next == v {
+                    continue;
+                }
+                let mut cand = best.clone();
+                (knob.set)(&mut cand, next);
+                evals += 1;
+                if let Some(e) = evaluate(&cand, vehicle, path, opts)
+                    && e.better_than(&best_eval)
+                {
+                    best = cand;
+                    best_eval = e;
+                    improved = true;
+                }
+                progress(evals, best_eval.margin_violation, best_eval.cost);
+            }
+        }
+        if !improved {
+            factor = factor.sqrt();
+            order_step *= 0.5;
+        }
+    }
+    Ok(TuneResult { best, evaluation: best_eval, start_cost, evaluations: evals })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::ExperimentConfig;
+
+    #[test]
+    fn a_short_search_is_deterministic_and_never_worse() {
+        let start = RawCascade::from_toml(control_pid::cascade::REFERENCE_PID_TOML).unwrap();
+        let cfg = ExperimentConfig::star();
+        let path = Path::new(&cfg.trajectory).unwrap();
+        let opts = cfg.sim.options();
+        let run = || tune(&start, &gain_knobs(), &Vehicle::paper(), &path, &opts, 6, |_, _, _| {}).unwrap();
+        let (a, b) = (run(), run());
+        assert_eq!(a.best, b.best);
+        assert_eq!(a.evaluation.cost.to_bits(), b.evaluation.cost.to_bits());
+        assert!(a.evaluation.cost <= a.start_cost);
+        assert_eq!(a.evaluations, 6);
+    }
+
+    #[test]
+    fn knobs_move_the_fields_they_name() {
+        let mut raw = RawCascade::from_toml(control_pid::cascade::REFERENCE_PID_TOML).unwrap();
+        for k in gain_knobs().iter().chain(&order_knobs()) {
+            let v = (k.get)(&raw);
+            (k.set)(&mut raw, v + 0.25);
+            assert_eq!((k.get)(&raw), v + 0.25, "{}", k.name);
+        }
+        assert_eq!(raw.velocity.kp, [5.25, 5.25, 4.25]);
+        assert_eq!(raw.rate.mu, Some([1.25, 1.25, 1.0]));
+    }
+}
