@@ -159,21 +159,24 @@ fn run(cli: Cli) -> Result<()> {
     }
 }
 
-fn read_or_default(path: &Option<PathBuf>, default: &'static str) -> Result<(String, String)> {
+/// The text of `path`, or of the embedded default `(name, text)`, with the name to report.
+fn read_or_default(path: &Option<PathBuf>, default: (&str, &str)) -> Result<(String, String)> {
     match path {
         Some(p) => Ok((
             std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?,
             p.display().to_string(),
         )),
-        None => Ok((default.to_string(), String::from("(built-in)"))),
+        None => Ok((default.1.to_string(), format!("{} (built-in)", default.0))),
     }
 }
 
 fn simulate(args: SimulateArgs) -> Result<()> {
-    let (vehicle_text, vehicle_name) = read_or_default(&args.vehicle, PAPER_VEHICLE_TOML)?;
+    let (vehicle_text, vehicle_name) =
+        read_or_default(&args.vehicle, ("configs/vehicles/paper.toml", PAPER_VEHICLE_TOML))?;
     let vehicle =
         Vehicle::from_toml(&vehicle_text).with_context(|| format!("vehicle file {vehicle_name}"))?;
-    let (csv_text, csv_name) = read_or_default(&args.rotor_speeds, DEMO_ROTOR_CSV)?;
+    let (csv_text, csv_name) =
+        read_or_default(&args.rotor_speeds, ("configs/rotor-speeds/demo.csv", DEMO_ROTOR_CSV))?;
     let schedule = parse_rotor_csv(&csv_text, &csv_name)?;
     if !(args.tol.is_finite() && args.tol > 0.0) {
         bail!("`--tol` = {} is invalid: expected a finite number > 0", args.tol);
@@ -222,14 +225,18 @@ fn fly(args: FlyArgs) -> Result<()> {
     use experiments::config::{ExperimentConfig, STAR_TOML};
     use experiments::flight::{AXES, Perturbation, fly};
     use experiments::trajectory::Path;
-    let (vehicle_text, vehicle_name) = read_or_default(&args.vehicle, PAPER_VEHICLE_TOML)?;
+    let (vehicle_text, vehicle_name) =
+        read_or_default(&args.vehicle, ("configs/vehicles/paper.toml", PAPER_VEHICLE_TOML))?;
     let vehicle =
         Vehicle::from_toml(&vehicle_text).with_context(|| format!("vehicle file {vehicle_name}"))?;
-    let (cfg_text, cfg_name) = read_or_default(&args.config, STAR_TOML)?;
+    let (cfg_text, cfg_name) = read_or_default(&args.config, ("configs/star.toml", STAR_TOML))?;
     let cfg =
         ExperimentConfig::from_toml(&cfg_text).with_context(|| format!("experiment config {cfg_name}"))?;
     let path = Path::new(&cfg.trajectory).with_context(|| format!("experiment config {cfg_name}"))?;
-    let (ctl_text, ctl_name) = read_or_default(&args.controller, control_pid::cascade::REFERENCE_PID_TOML)?;
+    let (ctl_text, ctl_name) = read_or_default(
+        &args.controller,
+        ("configs/controllers/pid-reference.toml", control_pid::cascade::REFERENCE_PID_TOML),
+    )?;
     let opts = cfg.sim.options();
     opts.validate().with_context(|| format!("experiment config {cfg_name}, [sim]"))?;
     let cascade = control_pid::Cascade::from_toml(&ctl_text, &vehicle, 1.0 / opts.tick_hz)
@@ -264,13 +271,24 @@ fn fly(args: FlyArgs) -> Result<()> {
     Ok(())
 }
 
+/// The git revision of the working tree, with `-dirty` when tracked files have changes.
 fn git_revision() -> String {
-    std::process::Command::new("git")
-        .args(["rev-parse", "--short", "HEAD"])
-        .output()
-        .ok()
-        .filter(|o| o.status.success())
-        .map_or_else(|| "unknown".to_string(), |o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+    let git = |args: &[&str]| {
+        std::process::Command::new("git")
+            .args(args)
+            .output()
+            .ok()
+            .filter(|o| o.status.success())
+            .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+    };
+    match git(&["rev-parse", "--short", "HEAD"]) {
+        Some(rev) => {
+            let dirty =
+                git(&["status", "--porcelain", "--untracked-files=no"]).is_some_and(|s| !s.is_empty());
+            if dirty { format!("{rev}-dirty") } else { rev }
+        }
+        None => "unknown".to_string(),
+    }
 }
 
 fn tune(args: TuneArgs) -> Result<()> {
@@ -281,7 +299,7 @@ fn tune(args: TuneArgs) -> Result<()> {
         bail!("`--max-evals` = 0 is invalid: expected at least 1");
     }
     let vehicle = Vehicle::paper();
-    let (cfg_text, cfg_name) = read_or_default(&args.config, STAR_TOML)?;
+    let (cfg_text, cfg_name) = read_or_default(&args.config, ("configs/star.toml", STAR_TOML))?;
     let cfg =
         ExperimentConfig::from_toml(&cfg_text).with_context(|| format!("experiment config {cfg_name}"))?;
     let path = Path::new(&cfg.trajectory).with_context(|| format!("experiment config {cfg_name}"))?;
