@@ -322,6 +322,7 @@ fn tune(args: TuneArgs) -> Result<()> {
         )
         .expect("valid template"),
     );
+    let revision = git_revision(); // before anything is written
     let t0 = Instant::now();
     let result = tune(&start, &knobs, &vehicle, &path, &opts, args.max_evals, |n, v, c| {
         bar.set_position(n as u64);
@@ -340,7 +341,7 @@ fn tune(args: TuneArgs) -> Result<()> {
         },
         args.max_evals,
         cfg_name,
-        git_revision(),
+        revision,
         result.start_cost,
         result.evaluation.cost,
         result.evaluations,
