@@ -2,22 +2,8 @@
 
 use thiserror::Error;
 
-/// One invalid field: name, value and the allowed range.
-#[derive(Debug, Clone, PartialEq)]
-pub struct FieldError {
-    /// Dotted path of the field, for example `rate.kd[2]`.
-    pub name: String,
-    /// The value found.
-    pub value: String,
-    /// What is allowed.
-    pub expected: String,
-}
-
-impl std::fmt::Display for FieldError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "`{}` = {} is invalid: expected {}", self.name, self.value, self.expected)
-    }
-}
+/// One invalid field: name, value and the allowed range (the plant crate's type, shared).
+pub use quad_dynamics::FieldError;
 
 /// Everything that can go wrong in this crate.
 #[derive(Debug, Error)]

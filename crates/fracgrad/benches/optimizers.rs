@@ -45,23 +45,18 @@ fn bench_precision<F: Real>(c: &mut Criterion, label: &str) {
                 b.iter(|| opt.step(1e-6, black_box(&mut params), black_box(&grad), &mut state).unwrap())
             });
         }
-        let (mut a, bv, cv) = (vec![F::zero(); n], grad.clone(), params.clone());
-        let s = F::of(0.5);
-        g.throughput(Throughput::Bytes(3 * bytes * n as u64));
-        g.bench_function(BenchmarkId::new("triad", n), |b| {
-            b.iter(|| {
-                for ((x, y), z) in a.iter_mut().zip(&bv).zip(&cv) {
-                    *x = *y + s * *z;
-                }
-                black_box(&mut a);
-            })
-        });
+        triad::<F>(&mut g, n);
     }
-    // DRAM bandwidth: a working set far beyond the caches.
-    let n = 10_000_000;
-    let (mut a, bv, cv) = (vec![F::zero(); n], vec![F::one(); n], vec![F::one(); n]);
+    // Main-memory bandwidth: a working set far beyond the caches.
+    triad::<F>(&mut g, 10_000_000);
+    g.finish();
+}
+
+/// STREAM triad `a = b + s c` on `n` elements.
+fn triad<F: Real>(g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>, n: usize) {
+    let (mut a, bv, cv) = (vec![F::zero(); n], vec![F::one(); n], vec![F::of(0.25); n]);
     let s = F::of(0.5);
-    g.throughput(Throughput::Bytes(3 * bytes * n as u64));
+    g.throughput(Throughput::Bytes(3 * std::mem::size_of::<F>() as u64 * n as u64));
     g.bench_function(BenchmarkId::new("triad", n), |b| {
         b.iter(|| {
             for ((x, y), z) in a.iter_mut().zip(&bv).zip(&cv) {
@@ -70,7 +65,6 @@ fn bench_precision<F: Real>(c: &mut Criterion, label: &str) {
             black_box(&mut a);
         })
     });
-    g.finish();
 }
 
 fn benches(c: &mut Criterion) {

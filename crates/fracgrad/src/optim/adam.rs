@@ -8,7 +8,7 @@
 //! theta = theta - (lr / (1 - beta1^t)) m / (sqrt(v) / sqrt(1 - beta2^t) + eps)
 //! ```
 
-use super::{Divergence, DivergenceReason, Optimizer, Real, StepInfo, check_len, scan, validated};
+use super::{Divergence, Optimizer, Real, StepInfo, check_len, checked_norm, validated};
 use crate::error::{Checks, FracError};
 
 /// Adam hyperparameters (PyTorch defaults).
@@ -103,10 +103,7 @@ impl<F: Real> Optimizer<F> for Adam {
         state: &mut AdamState<F>,
     ) -> Result<StepInfo, Divergence> {
         check_len(params.len(), grad.len(), state.m.len());
-        let grad_norm = scan(grad).map_err(|index| Divergence {
-            step: state.t,
-            reason: DivergenceReason::NonFiniteGradient { index },
-        })?;
+        let grad_norm = checked_norm(grad, state.t)?;
         state.t += 1;
         let c = &self.cfg;
         let t = state.t as i32;

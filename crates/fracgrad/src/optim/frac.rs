@@ -18,9 +18,7 @@
 //! `v = beta2 v + (1 - beta2) phi^2`, `u = u / (sqrt(v / (1 - beta2^t)) + eps)`.
 
 use super::sgd::check_momentum;
-use super::{
-    Divergence, DivergenceReason, Optimizer, Real, StepInfo, check_len, heavy_ball, scan, validated,
-};
+use super::{Divergence, Optimizer, Real, StepInfo, check_len, checked_norm, heavy_ball, validated};
 use crate::error::{Checks, FracError, open};
 use crate::special::{gamma, ln_gamma};
 
@@ -366,10 +364,7 @@ impl<F: Real> Optimizer<F> for FracGd {
     ) -> Result<StepInfo, Divergence> {
         let n = params.len();
         check_len(n, grad.len(), state.buffer.len());
-        let grad_norm = scan(grad).map_err(|index| Divergence {
-            step: state.t,
-            reason: DivergenceReason::NonFiniteGradient { index },
-        })?;
+        let grad_norm = checked_norm(grad, state.t)?;
         let cfg = &self.cfg;
         let k = self.consts::<F>();
         let (lr_f, mu, omt, wd) =

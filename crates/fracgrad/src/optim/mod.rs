@@ -150,6 +150,11 @@ pub(crate) fn scan<F: Real>(grad: &[F]) -> Result<f64, usize> {
     }
 }
 
+/// The gradient norm, or the divergence (at step `t`) of a non-finite gradient.
+pub(crate) fn checked_norm<F: Real>(grad: &[F], t: usize) -> Result<f64, Divergence> {
+    scan(grad).map_err(|index| Divergence { step: t, reason: DivergenceReason::NonFiniteGradient { index } })
+}
+
 /// Panics with a clear message when the slices do not match the state.
 pub(crate) fn check_len(params: usize, grad: usize, state: usize) {
     assert!(

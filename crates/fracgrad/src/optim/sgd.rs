@@ -9,9 +9,7 @@
 //! theta = theta - lr d
 //! ```
 
-use super::{
-    Divergence, DivergenceReason, Optimizer, Real, StepInfo, check_len, heavy_ball, scan, validated,
-};
+use super::{Divergence, Optimizer, Real, StepInfo, check_len, checked_norm, heavy_ball, validated};
 use crate::error::{Checks, FracError, open};
 
 /// SGD hyperparameters (PyTorch defaults apart from the learning rate).
@@ -112,10 +110,7 @@ impl<F: Real> Optimizer<F> for Sgd {
         state: &mut SgdState<F>,
     ) -> Result<StepInfo, Divergence> {
         check_len(params.len(), grad.len(), state.buffer.len());
-        let grad_norm = scan(grad).map_err(|index| Divergence {
-            step: state.t,
-            reason: DivergenceReason::NonFiniteGradient { index },
-        })?;
+        let grad_norm = checked_norm(grad, state.t)?;
         let c = &self.cfg;
         let (lr, mu, omt, wd) =
             (F::of(lr), F::of(c.momentum), F::of(1.0 - c.dampening), F::of(c.weight_decay));
