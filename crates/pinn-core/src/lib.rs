@@ -27,12 +27,17 @@
 //! The crate takes the vehicle constants as plain numbers: it does not depend on the simulator.
 
 pub mod activation;
+pub mod dual;
 pub mod error;
+pub mod loss;
 pub mod mlp;
+pub mod train;
 
 pub use activation::Activation;
 pub use error::PinnError;
+pub use loss::{Head, LossKind, LossTerms, QuadLoss, QuadModel, QuadWeights, Residual, Streams};
 pub use mlp::{Mlp, MlpConfig, Workspace};
+pub use train::{Pinn, Schedule, TrainConfig, TrainOutcome, TrainStop, train};
 
 /// The floating-point types the network runs on (`f32`, `f64`): fracgrad's `Real` for the
 /// optimizers and faer's field for the products.

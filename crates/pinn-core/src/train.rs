@@ -1,0 +1,267 @@
+//! Training: the PINN problem (network, head, residual, collocation points, buffers) and a trainer
+//! generic over any fracgrad [`Optimizer`].
+//!
+//! One epoch is one full-batch step over all collocation points: forward, head, residual, head
+//! backward, network backward, optimizer step. After set-up an epoch allocates nothing (the loss
+//! history is reserved up front) and spawns no threads.
+
+use fracgrad::{Divergence, Optimizer};
+
+use crate::Scalar;
+use crate::loss::{Head, LossTerms, Residual, Streams};
+use crate::mlp::{Mlp, Workspace};
+
+/// A network, its head and loss at fixed collocation times, with every buffer an epoch needs.
+#[derive(Debug, Clone)]
+pub struct Pinn<F, R> {
+    mlp: Mlp,
+    head: Head,
+    residual: R,
+    times: Vec<f64>,
+    ws: Workspace<F>,
+    q: Vec<f64>,
+    dq: Vec<f64>,
+    dy: Vec<F>,
+}
+
+impl<F: Scalar, R: Residual> Pinn<F, R> {
+    /// Sets up the buffers for `times` (the head and the residual must have the network's outputs).
+    pub fn new(mlp: Mlp, head: Head, residual: R, times: Vec<f64>) -> Self {
+        let c = mlp.config().outputs;
+        assert_eq!(head.scale.len(), c, "head channels differ from the network's outputs");
+        assert_eq!(residual.channels(), c, "residual channels differ from the network's outputs");
+        let ws = mlp.workspace(&times);
+        let len = c * 3 * times.len();
+        Self {
+            mlp,
+            head,
+            residual,
+            times,
+            ws,
+            q: vec![0.0; len],
+            dq: vec![0.0; len],
+            dy: vec![F::zero(); len],
+        }
+    }
+
+    /// The network.
+    pub fn mlp(&self) -> &Mlp {
+        &self.mlp
+    }
+
+    /// The collocation times.
+    pub fn times(&self) -> &[f64] {
+        &self.times
+    }
+
+    /// The residual.
+    pub fn residual(&self) -> &R {
+        &self.residual
+    }
+
+    /// The headed outputs at the collocation points (after the last forward pass).
+    pub fn outputs(&self) -> Streams<'_> {
+        Streams { q: &self.q, channels: self.mlp.config().outputs, n: self.times.len() }
+    }
+
+    /// Forward pass and loss, without the gradient.
+    pub fn loss(&mut self, params: &[F]) -> LossTerms {
+        self.mlp.forward(params, &mut self.ws);
+        self.head.forward(&self.times, self.ws.outputs(), &mut self.q);
+        let q = Streams { q: &self.q, channels: self.mlp.config().outputs, n: self.times.len() };
+        self.dq.iter_mut().for_each(|v| *v = 0.0);
+        self.residual.evaluate(&q, &mut self.dq)
+    }
+
+    /// Loss and its gradient with respect to every parameter.
+    pub fn loss_and_grad(&mut self, params: &[F], grad: &mut [F]) -> LossTerms {
+        let terms = self.loss(params);
+        self.head.backward(&self.times, &mut self.dq, &mut self.dy);
+        self.mlp.backward(params, &mut self.ws, &self.dy, grad);
+        terms
+    }
+
+    /// Whether the raw outputs still depend on time: the largest first-derivative output relative
+    /// to the largest value (after the last forward pass).
+    pub fn time_dependence(&self) -> f64 {
+        let y = self.ws.outputs();
+        let m = y.len() / 3;
+        let big = |s: &[F]| s.iter().map(|v| v.f64().abs()).fold(0.0, f64::max);
+        big(&y[m..2 * m]) / (1.0 + big(&y[..m]))
+    }
+
+    /// The headed outputs at other times (allocates; for evaluation, not training).
+    pub fn predict(&self, params: &[F], times: &[f64]) -> Vec<f64> {
+        let mut ws = self.mlp.workspace::<F>(times);
+        self.mlp.forward(params, &mut ws);
+        let mut q = vec![0.0; ws.outputs().len()];
+        self.head.forward(times, ws.outputs(), &mut q);
+        q
+    }
+}
+
+/// The learning rate over the epochs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Schedule {
+    /// The optimizer's rate throughout.
+    Constant,
+    /// From the optimizer's rate to `final_factor` times it, exponentially over the epochs.
+    Exponential {
+        /// Ratio of the last epoch's rate to the first's, in (0, 1].
+        final_factor: f64,
+    },
+}
+
+impl Schedule {
+    /// The rate of `epoch` out of `epochs`.
+    pub fn lr(&self, base: f64, epoch: usize, epochs: usize) -> f64 {
+        match self {
+            Self::Constant => base,
+            Self::Exponential { final_factor } => {
+                base * final_factor.powf(epoch as f64 / (epochs.max(2) - 1) as f64)
+            }
+        }
+    }
+}
+
+/// Training settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrainConfig {
+    /// Epochs (full-batch steps).
+    pub epochs: usize,
+    /// Learning-rate schedule.
+    pub schedule: Schedule,
+    /// Return the lowest-loss parameters instead of the last ones.
+    pub keep_best: bool,
+    /// Stop early once the loss is at or below this.
+    pub target_loss: Option<f64>,
+    /// Divergence when the loss exceeds this multiple of the initial loss (the spec: 1e3).
+    pub explode_factor: f64,
+    /// Divergence when [`Pinn::time_dependence`] falls below this (the output froze).
+    pub frozen_below: f64,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self {
+            epochs: 10_000,
+            schedule: Schedule::Constant,
+            keep_best: false,
+            target_loss: None,
+            explode_factor: 1e3,
+            frozen_below: 1e-9,
+        }
+    }
+}
+
+/// How training ended.
+#[derive(Debug, Clone, PartialEq)]
+pub enum TrainStop {
+    /// Every epoch ran.
+    Completed,
+    /// The loss reached the target at this epoch.
+    Target(usize),
+    /// Diverged at `epoch`; `last_finite` is the last finite loss.
+    Diverged {
+        /// Epoch at which it was detected.
+        epoch: usize,
+        /// Why: `non-finite loss`, `loss above 1e3 x initial`, `output no longer depends on time`,
+        /// or the optimizer's divergence.
+        reason: String,
+        /// The last finite loss.
+        last_finite: f64,
+    },
+}
+
+impl std::fmt::Display for TrainStop {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Completed => write!(f, "completed"),
+            Self::Target(e) => write!(f, "reached the target loss at epoch {e}"),
+            Self::Diverged { epoch, reason, last_finite } => {
+                write!(f, "diverged at epoch {epoch} ({reason}); last finite loss {last_finite:e}")
+            }
+        }
+    }
+}
+
+/// What training returns.
+#[derive(Debug, Clone)]
+pub struct TrainOutcome<F> {
+    /// The final parameters, or the lowest-loss ones with `keep_best`.
+    pub params: Vec<F>,
+    /// The lowest loss seen and its epoch.
+    pub best: (f64, usize),
+    /// Loss terms before every step, in order.
+    pub history: Vec<LossTerms>,
+    /// How it ended.
+    pub stop: TrainStop,
+}
+
+/// Trains `params` on `pinn` with `opt`. `progress(epoch, terms)` is called after every epoch.
+pub fn train<F: Scalar, R: Residual, O: Optimizer<F>>(
+    pinn: &mut Pinn<F, R>,
+    opt: &O,
+    mut params: Vec<F>,
+    cfg: &TrainConfig,
+    mut progress: impl FnMut(usize, &LossTerms),
+) -> TrainOutcome<F> {
+    let mut grad = vec![F::zero(); params.len()];
+    let mut best_params = params.clone();
+    let mut state = opt.init(params.len());
+    let mut history = Vec::with_capacity(cfg.epochs);
+    let (mut best, mut initial, mut last_finite) = ((f64::INFINITY, 0), None, f64::NAN);
+    let base = opt.learning_rate();
+    let finish = |params: Vec<F>, best_params: Vec<F>, best, history, stop| TrainOutcome {
+        params: if cfg.keep_best { best_params } else { params },
+        best,
+        history,
+        stop,
+    };
+    for epoch in 0..cfg.epochs {
+        let terms = pinn.loss_and_grad(&params, &mut grad);
+        let loss = terms.total;
+        let lf = last_finite;
+        let diverged = move |reason: String| TrainStop::Diverged { epoch, reason, last_finite: lf };
+        if !loss.is_finite() {
+            return finish(params, best_params, best, history, diverged("non-finite loss".into()));
+        }
+        let l0 = *initial.get_or_insert(loss);
+        if loss > cfg.explode_factor * l0 {
+            return finish(
+                params,
+                best_params,
+                best,
+                history,
+                diverged(format!("loss above {:e} x initial", cfg.explode_factor)),
+            );
+        }
+        if pinn.time_dependence() < cfg.frozen_below {
+            return finish(
+                params,
+                best_params,
+                best,
+                history,
+                diverged("output no longer depends on time".into()),
+            );
+        }
+        last_finite = loss;
+        history.push(terms);
+        if loss < best.0 {
+            best = (loss, epoch);
+            if cfg.keep_best {
+                best_params.copy_from_slice(&params);
+            }
+        }
+        if cfg.target_loss.is_some_and(|t| loss <= t) {
+            return finish(params, best_params, best, history, TrainStop::Target(epoch));
+        }
+        let lr = cfg.schedule.lr(base, epoch, cfg.epochs);
+        if let Err(Divergence { reason, .. }) = opt.step(lr, &mut params, &grad, &mut state) {
+            let stop = TrainStop::Diverged { epoch, reason: reason.to_string(), last_finite: loss };
+            return finish(params, best_params, best, history, stop);
+        }
+        progress(epoch, &terms);
+    }
+    finish(params, best_params, best, history, TrainStop::Completed)
+}
