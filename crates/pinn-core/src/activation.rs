@@ -1,6 +1,6 @@
 //! Activations with the derivatives the three-stream forward and backward passes need.
 
-use fracgrad::Real;
+use crate::Scalar;
 
 /// An activation function `s`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -37,20 +37,20 @@ impl Activation {
 
     /// `(s, s', s'', s''')` at `z`.
     #[inline(always)]
-    pub fn eval<F: Real>(self, z: F) -> [F; 4] {
+    pub fn eval<F: Scalar>(self, z: F) -> [F; 4] {
         let one = F::one();
         let two = one + one;
         match self {
             Self::Tanh => {
                 // tanh = 1 - 2 / (e^(2z) + 1): one exp, exact limits at +-inf.
-                let t = one - two / ((two * z).exp() + one);
+                let t = one - two / ((two * z).exp_fast() + one);
                 let s1 = one - t * t;
                 let s2 = -two * t * s1;
                 let s3 = -two * s1 * (s1 - two * t * t);
                 [t, s1, s2, s3]
             }
             Self::Sigmoid => {
-                let s = one / (one + (-z).exp());
+                let s = one / (one + (-z).exp_fast());
                 let s1 = s * (one - s);
                 let s2 = s1 * (one - two * s);
                 let s3 = s1 * (one - F::of(6.0) * s1);

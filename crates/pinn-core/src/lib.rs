@@ -29,6 +29,7 @@
 pub mod activation;
 pub mod dual;
 pub mod error;
+pub mod fastmath;
 pub mod loss;
 pub mod mlp;
 pub mod train;
@@ -41,6 +42,6 @@ pub use train::{Pinn, Schedule, TrainConfig, TrainOutcome, TrainStop, train};
 
 /// The floating-point types the network runs on (`f32`, `f64`): fracgrad's `Real` for the
 /// optimizers and faer's field for the products.
-pub trait Scalar: fracgrad::Real + faer::traits::ComplexField {}
+pub trait Scalar: fracgrad::Real + faer::traits::ComplexField + fastmath::FastExp {}
 
-impl<T: fracgrad::Real + faer::traits::ComplexField> Scalar for T {}
+impl<T: fracgrad::Real + faer::traits::ComplexField + fastmath::FastExp> Scalar for T {}

@@ -218,15 +218,8 @@ impl Mlp {
             let (h0, rest) = h.split_at_mut(m);
             let (h1, h2) = rest.split_at_mut(m);
             let [d1, d2, d3] = ds;
-            for k in 0..m {
-                let [s, s1, s2, s3] = act.eval(z0[k]);
-                h0[k] = s;
-                h1[k] = s1 * z1[k];
-                h2[k] = s2 * z1[k] * z1[k] + s1 * z2[k];
-                d1[k] = s1;
-                d2[k] = s2;
-                d3[k] = s3;
-            }
+            // The activation is chosen outside the loop so that the loop vectorises.
+            activation_sweep(act, z0, z1, z2, h0, h1, h2, d1, d2, d3);
         }
     }
 
@@ -247,6 +240,7 @@ impl Mlp {
                 let m = o * n;
                 let z = &ws.z[l];
                 let [d1, d2, d3] = &ws.ds[l];
+                let (d1, d2, d3) = (&d1[..m], &d2[..m], &d3[..m]);
                 let (z1, z2) = (&z[m..2 * m], &z[2 * m..3 * m]);
                 let (gh0, rest) = ws.g_h[..3 * m].split_at(m);
                 let (gh1, gh2) = rest.split_at(m);
@@ -282,6 +276,46 @@ impl Mlp {
                 );
             }
         }
+    }
+}
+
+/// The activation's three-stream rule over a layer, monomorphised per activation.
+#[allow(clippy::too_many_arguments)]
+fn activation_sweep<F: Scalar>(
+    act: Activation,
+    z0: &[F],
+    z1: &[F],
+    z2: &[F],
+    h0: &mut [F],
+    h1: &mut [F],
+    h2: &mut [F],
+    d1: &mut [F],
+    d2: &mut [F],
+    d3: &mut [F],
+) {
+    #[inline(always)]
+    fn run<F: Scalar>(f: impl Fn(F) -> [F; 4], z: [&[F]; 3], h: [&mut [F]; 3], d: [&mut [F]; 3]) {
+        let m = z[0].len();
+        // Equal lengths, visible to the optimiser: no bounds checks in the loop.
+        let [z0, z1, z2] = z.map(|v| &v[..m]);
+        let [h0, h1, h2] = h.map(|v| &mut v[..m]);
+        let [d1, d2, d3] = d.map(|v| &mut v[..m]);
+        for k in 0..m {
+            let [s, s1, s2, s3] = f(z0[k]);
+            h0[k] = s;
+            h1[k] = s1 * z1[k];
+            h2[k] = s2 * z1[k] * z1[k] + s1 * z2[k];
+            d1[k] = s1;
+            d2[k] = s2;
+            d3[k] = s3;
+        }
+    }
+    let (z, h, d) = ([z0, z1, z2], [h0, h1, h2], [d1, d2, d3]);
+    match act {
+        Activation::Tanh => run(|v| Activation::Tanh.eval(v), z, h, d),
+        Activation::Sigmoid => run(|v| Activation::Sigmoid.eval(v), z, h, d),
+        Activation::Sin => run(|v| Activation::Sin.eval(v), z, h, d),
+        Activation::Softplus => run(|v| Activation::Softplus.eval(v), z, h, d),
     }
 }
 
