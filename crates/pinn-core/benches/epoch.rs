@@ -1,6 +1,7 @@
 //! One training epoch of the paper-sized PINN: 6 x 128 tanh, N = 1000 collocation points, 10
 //! outputs, value and two time derivatives, the quadcopter loss, backward pass and an Adam step;
-//! f32 and f64, one thread. The same network and N as shared/refs/pinn_ref_jax.py.
+//! f32 and f64, one thread (one block) and two threads (two fixed blocks of points). The same
+//! network and N as shared/refs/pinn_ref_jax.py.
 //!
 //! Run: `cargo bench -p pinn-core --bench epoch`
 
@@ -10,7 +11,7 @@ use pinn_core::{Activation, Head, LossKind, Mlp, MlpConfig, Pinn, QuadLoss, Quad
 use std::hint::black_box;
 use std::time::Duration;
 
-fn problem<F: Scalar>(n: usize) -> (Pinn<F, QuadLoss>, Vec<F>) {
+fn problem<F: Scalar>(n: usize, blocks: usize) -> (Pinn<F, QuadLoss>, Vec<F>) {
     let horizon = 25.2;
     let mlp = Mlp::new(MlpConfig {
         hidden: vec![128; 6],
@@ -47,17 +48,18 @@ fn problem<F: Scalar>(n: usize) -> (Pinn<F, QuadLoss>, Vec<F>) {
         hard_ic: None,
     };
     let params = mlp.init(0);
-    (Pinn::new(mlp, head, loss, times), params)
+    (Pinn::with_blocks(mlp, head, loss, times, blocks), params)
 }
 
-fn bench_precision<F: Scalar>(c: &mut Criterion, label: &str) {
-    let (mut pinn, mut params) = problem::<F>(1000);
+fn bench_precision<F: Scalar>(c: &mut Criterion, label: &str, threads: usize) {
+    // One block on one thread; two fixed blocks on rayon's pool of two threads.
+    let (mut pinn, mut params) = problem::<F>(1000, threads);
     let adam = Adam::new(AdamConfig::default()).expect("valid");
     let mut state = <Adam as Optimizer<F>>::init(&adam, params.len());
     let mut grad = vec![F::zero(); params.len()];
     let mut g = c.benchmark_group("epoch");
     g.measurement_time(Duration::from_secs(8)).sample_size(40);
-    g.bench_function(format!("6x128_tanh_n1000_{label}"), |b| {
+    g.bench_function(format!("6x128_tanh_n1000_{label}_{threads}thread"), |b| {
         b.iter(|| {
             let t = pinn.loss_and_grad(&params, &mut grad);
             adam.step(1e-3, &mut params, &grad, &mut state).expect("finite");
@@ -68,8 +70,11 @@ fn bench_precision<F: Scalar>(c: &mut Criterion, label: &str) {
 }
 
 fn benches(c: &mut Criterion) {
-    bench_precision::<f32>(c, "f32");
-    bench_precision::<f64>(c, "f64");
+    rayon::ThreadPoolBuilder::new().num_threads(2).build_global().expect("the global pool is built once");
+    for threads in [1, 2] {
+        bench_precision::<f32>(c, "f32", threads);
+        bench_precision::<f64>(c, "f64", threads);
+    }
 }
 
 criterion_group!(group, benches);

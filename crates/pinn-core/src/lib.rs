@@ -38,7 +38,7 @@ pub use activation::Activation;
 pub use error::PinnError;
 pub use loss::{Head, LossKind, LossTerms, QuadLoss, QuadModel, QuadWeights, Residual, Streams};
 pub use mlp::{Mlp, MlpConfig, Workspace};
-pub use train::{Pinn, Schedule, TrainConfig, TrainOutcome, TrainStop, train};
+pub use train::{Pinn, Schedule, TrainConfig, TrainOutcome, TrainStop, default_blocks, train};
 
 /// The floating-point types the network runs on (`f32`, `f64`): fracgrad's `Real` for the
 /// optimizers and faer's field for the products.

@@ -3,7 +3,7 @@
 //!
 //! One epoch is one full-batch step over all collocation points: forward, head, residual, head
 //! backward, network backward, optimizer step. After set-up an epoch allocates nothing (the loss
-//! history is reserved up front) and spawns no threads.
+//! history is reserved up front) and spawns no threads (blocks run on rayon's existing pool).
 
 use fracgrad::{Divergence, Optimizer};
 
@@ -11,33 +11,76 @@ use crate::Scalar;
 use crate::loss::{Head, LossTerms, Residual, Streams};
 use crate::mlp::{Mlp, Workspace};
 
+/// One fixed block of collocation points with its own network buffers and gradient.
+#[derive(Debug, Clone)]
+struct Block<F> {
+    /// First point of the block.
+    start: usize,
+    ws: Workspace<F>,
+    dy: Vec<F>,
+    grad: Vec<F>,
+}
+
 /// A network, its head and loss at fixed collocation times, with every buffer an epoch needs.
+///
+/// The points are split into fixed blocks. The network's forward and backward passes run per
+/// block, in parallel on rayon's pool when there are several; the head and the loss run over
+/// all points; the blocks' gradients are added in block order. The result depends on the number
+/// of blocks (a choice of the problem), never on the number of threads.
 #[derive(Debug, Clone)]
 pub struct Pinn<F, R> {
     mlp: Mlp,
     head: Head,
     residual: R,
     times: Vec<f64>,
-    ws: Workspace<F>,
+    blocks: Vec<Block<F>>,
+    y: Vec<F>,
     q: Vec<f64>,
     dq: Vec<f64>,
     dy: Vec<F>,
 }
 
+/// The default number of blocks for `n` points: 2 from 300 points on (one core is faster below,
+/// see shared/refs/speed-notes.md), else 1.
+pub fn default_blocks(n: usize) -> usize {
+    if n >= 300 { 2 } else { 1 }
+}
+
 impl<F: Scalar, R: Residual> Pinn<F, R> {
-    /// Sets up the buffers for `times` (the head and the residual must have the network's outputs).
+    /// Sets up the buffers for `times` with [`default_blocks`] blocks.
     pub fn new(mlp: Mlp, head: Head, residual: R, times: Vec<f64>) -> Self {
+        let blocks = default_blocks(times.len());
+        Self::with_blocks(mlp, head, residual, times, blocks)
+    }
+
+    /// Sets up the buffers for `times` split into `blocks` contiguous blocks (at least 1, at most
+    /// one per point).
+    pub fn with_blocks(mlp: Mlp, head: Head, residual: R, times: Vec<f64>, blocks: usize) -> Self {
         let c = mlp.config().outputs;
         assert_eq!(head.scale.len(), c, "head channels differ from the network's outputs");
         assert_eq!(residual.channels(), c, "residual channels differ from the network's outputs");
-        let ws = mlp.workspace(&times);
-        let len = c * 3 * times.len();
+        let n = times.len();
+        let nb = blocks.clamp(1, n.max(1));
+        let blocks = (0..nb)
+            .map(|b| {
+                let (start, end) = (b * n / nb, (b + 1) * n / nb);
+                let ws = mlp.workspace(&times[start..end]);
+                Block {
+                    start,
+                    ws,
+                    dy: vec![F::zero(); c * 3 * (end - start)],
+                    grad: vec![F::zero(); mlp.n_params()],
+                }
+            })
+            .collect();
+        let len = c * 3 * n;
         Self {
             mlp,
             head,
             residual,
             times,
-            ws,
+            blocks,
+            y: vec![F::zero(); len],
             q: vec![0.0; len],
             dq: vec![0.0; len],
             dy: vec![F::zero(); len],
@@ -59,6 +102,11 @@ impl<F: Scalar, R: Residual> Pinn<F, R> {
         &self.residual
     }
 
+    /// Number of point blocks.
+    pub fn blocks(&self) -> usize {
+        self.blocks.len()
+    }
+
     /// The headed outputs at the collocation points (after the last forward pass).
     pub fn outputs(&self) -> Streams<'_> {
         Streams { q: &self.q, channels: self.mlp.config().outputs, n: self.times.len() }
@@ -66,9 +114,23 @@ impl<F: Scalar, R: Residual> Pinn<F, R> {
 
     /// Forward pass and loss, without the gradient.
     pub fn loss(&mut self, params: &[F]) -> LossTerms {
-        self.mlp.forward(params, &mut self.ws);
-        self.head.forward(&self.times, self.ws.outputs(), &mut self.q);
-        let q = Streams { q: &self.q, channels: self.mlp.config().outputs, n: self.times.len() };
+        let mlp = &self.mlp;
+        if self.blocks.len() == 1 {
+            mlp.forward(params, &mut self.blocks[0].ws);
+        } else {
+            use rayon::prelude::*;
+            self.blocks.par_iter_mut().for_each(|b| mlp.forward(params, &mut b.ws));
+        }
+        let (c, n) = (mlp.config().outputs, self.times.len());
+        for b in &self.blocks {
+            let nb = b.ws.points();
+            for s in 0..3 {
+                let dst = (s * n + b.start) * c;
+                self.y[dst..dst + nb * c].copy_from_slice(&b.ws.outputs()[s * nb * c..(s + 1) * nb * c]);
+            }
+        }
+        self.head.forward(&self.times, &self.y, &mut self.q);
+        let q = Streams { q: &self.q, channels: c, n };
         self.dq.iter_mut().for_each(|v| *v = 0.0);
         self.residual.evaluate(&q, &mut self.dq)
     }
@@ -77,17 +139,39 @@ impl<F: Scalar, R: Residual> Pinn<F, R> {
     pub fn loss_and_grad(&mut self, params: &[F], grad: &mut [F]) -> LossTerms {
         let terms = self.loss(params);
         self.head.backward(&self.times, &mut self.dq, &mut self.dy);
-        self.mlp.backward(params, &mut self.ws, &self.dy, grad);
+        let (c, n) = (self.mlp.config().outputs, self.times.len());
+        for b in &mut self.blocks {
+            let nb = b.ws.points();
+            for s in 0..3 {
+                let src = (s * n + b.start) * c;
+                b.dy[s * nb * c..(s + 1) * nb * c].copy_from_slice(&self.dy[src..src + nb * c]);
+            }
+        }
+        let mlp = &self.mlp;
+        if self.blocks.len() == 1 {
+            let b = &mut self.blocks[0];
+            mlp.backward(params, &mut b.ws, &b.dy, grad);
+            return terms;
+        }
+        {
+            use rayon::prelude::*;
+            self.blocks.par_iter_mut().for_each(|b| mlp.backward(params, &mut b.ws, &b.dy, &mut b.grad));
+        }
+        grad.copy_from_slice(&self.blocks[0].grad);
+        for b in &self.blocks[1..] {
+            for (g, x) in grad.iter_mut().zip(&b.grad) {
+                *g += *x;
+            }
+        }
         terms
     }
 
     /// Whether the raw outputs still depend on time: the largest first-derivative output relative
     /// to the largest value (after the last forward pass).
     pub fn time_dependence(&self) -> f64 {
-        let y = self.ws.outputs();
-        let m = y.len() / 3;
+        let m = self.y.len() / 3;
         let big = |s: &[F]| s.iter().map(|v| v.f64().abs()).fold(0.0, f64::max);
-        big(&y[m..2 * m]) / (1.0 + big(&y[..m]))
+        big(&self.y[m..2 * m]) / (1.0 + big(&self.y[..m]))
     }
 
     /// The headed outputs at other times (allocates; for evaluation, not training).

@@ -231,3 +231,59 @@ fn divergence_is_reported_not_raised() {
         s => panic!("expected divergence, got {s}"),
     }
 }
+
+#[test]
+fn blocks_change_nothing_but_rounding_and_threads_change_nothing_at_all() {
+    let ts = times(40, 2.0);
+    let mlp = Mlp::new(MlpConfig {
+        hidden: vec![12, 12],
+        outputs: 10,
+        activation: Activation::Tanh,
+        fourier: 1,
+        horizon_s: 2.0,
+    })
+    .unwrap();
+    let p: Vec<f64> = mlp.init(4);
+    let grad_with = |blocks: usize| {
+        let mut pinn = Pinn::with_blocks(
+            mlp.clone(),
+            Head::identity(10),
+            quad_loss(&ts, LossKind::Mse),
+            ts.clone(),
+            blocks,
+        );
+        let mut g = vec![0.0; p.len()];
+        let t = pinn.loss_and_grad(&p, &mut g);
+        (t.total, g)
+    };
+    let (l1, g1) = grad_with(1);
+    let (l3, g3) = grad_with(3);
+    assert_eq!(l1, l3, "the loss is computed over all points at once");
+    let scale = g1.iter().map(|v| v.abs()).fold(0.0, f64::max);
+    assert!(g1.iter().zip(&g3).all(|(a, b)| (a - b).abs() <= 1e-12 * scale));
+
+    // The same blocks on one thread and on two: the same bits after training.
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| {
+            let mut pinn = Pinn::with_blocks(
+                mlp.clone(),
+                Head::identity(10),
+                quad_loss(&ts, LossKind::Mse),
+                ts.clone(),
+                2,
+            );
+            let adam = Adam::new(AdamConfig::default()).unwrap();
+            train(
+                &mut pinn,
+                &adam,
+                p.clone(),
+                &TrainConfig { epochs: 30, ..TrainConfig::default() },
+                |_, _| {},
+            )
+            .params
+        })
+    };
+    let (a, b) = (run(1), run(2));
+    assert!(a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()));
+}
