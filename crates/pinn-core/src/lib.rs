@@ -33,6 +33,7 @@ pub mod fastmath;
 pub mod loss;
 pub mod mlp;
 pub mod train;
+pub mod weights;
 
 pub use activation::Activation;
 pub use error::PinnError;

@@ -128,3 +128,41 @@ fn bad_architecture_is_named() {
     .to_string();
     assert!(e.contains("hidden_layers") && e.contains("outputs") && e.contains("horizon_s"), "{e}");
 }
+
+#[test]
+fn weights_round_trip_bit_for_bit_and_mismatches_are_named() {
+    use pinn_core::Head;
+    use pinn_core::weights::{WeightsError, from_text, to_text};
+    let m = mlp(vec![9, 7], 10, Activation::Sigmoid, 2);
+    let p: Vec<f32> = m.init(8);
+    let head = Head {
+        scale: vec![2.0; 10],
+        offset: vec![0.5; 10],
+        hard_ic: Some((1.0, vec![0.0, 0.0, 1.5, 0.0, 0.0, 0.0])),
+    };
+    let text = to_text(&m, &head, &p);
+    let (m2, head2, p2) = from_text::<f32>(&text, Some(m.config())).unwrap();
+    assert_eq!(m2.config(), m.config());
+    assert_eq!(head2, head);
+    assert!(p.iter().zip(&p2).all(|(a, b)| a.to_bits() == b.to_bits()));
+    let times = [0.1, 1.7];
+    let (mut a, mut b) = (m.workspace::<f32>(&times), m2.workspace::<f32>(&times));
+    m.forward(&p, &mut a);
+    m2.forward(&p2, &mut b);
+    assert!(
+        a.outputs().iter().zip(b.outputs()).all(|(x, y)| x.to_bits() == y.to_bits()),
+        "same outputs bit for bit"
+    );
+
+    let other = mlp(vec![9, 8], 10, Activation::Sigmoid, 2);
+    match from_text::<f32>(&text, Some(other.config())) {
+        Err(WeightsError::Mismatch { field, .. }) => assert_eq!(field, "hidden"),
+        r => panic!("{r:?}"),
+    }
+    let e = from_text::<f64>(&text, None).unwrap_err().to_string();
+    assert!(e.contains("precision") && e.contains("f32"), "{e}");
+    let e = from_text::<f32>(&text.replace("activation sigmoid", "activation relu"), None)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("line 5") && e.contains("activation"), "{e}");
+}
