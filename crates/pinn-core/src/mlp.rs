@@ -293,21 +293,27 @@ fn activation_sweep<F: Scalar>(
     d2: &mut [F],
     d3: &mut [F],
 ) {
+    // Two passes of zipped slices (no indexing, no aliasing doubt): the activation and its
+    // derivatives at z, then the two tangent streams.
     #[inline(always)]
     fn run<F: Scalar>(f: impl Fn(F) -> [F; 4], z: [&[F]; 3], h: [&mut [F]; 3], d: [&mut [F]; 3]) {
-        let m = z[0].len();
-        // Equal lengths, visible to the optimiser: no bounds checks in the loop.
-        let [z0, z1, z2] = z.map(|v| &v[..m]);
-        let [h0, h1, h2] = h.map(|v| &mut v[..m]);
-        let [d1, d2, d3] = d.map(|v| &mut v[..m]);
-        for k in 0..m {
-            let [s, s1, s2, s3] = f(z0[k]);
-            h0[k] = s;
-            h1[k] = s1 * z1[k];
-            h2[k] = s2 * z1[k] * z1[k] + s1 * z2[k];
-            d1[k] = s1;
-            d2[k] = s2;
-            d3[k] = s3;
+        let [z0, z1, z2] = z;
+        let [h0, h1, h2] = h;
+        let [d1, d2, d3] = d;
+        for ((((z, h), a), b), c) in
+            z0.iter().zip(h0.iter_mut()).zip(d1.iter_mut()).zip(d2.iter_mut()).zip(d3.iter_mut())
+        {
+            let [s, s1, s2, s3] = f(*z);
+            *h = s;
+            *a = s1;
+            *b = s2;
+            *c = s3;
+        }
+        for (((((h1, h2), a), b), z1), z2) in
+            h1.iter_mut().zip(h2.iter_mut()).zip(d1.iter()).zip(d2.iter()).zip(z1.iter()).zip(z2.iter())
+        {
+            *h1 = *a * *z1;
+            *h2 = *b * *z1 * *z1 + *a * *z2;
         }
     }
     let (z, h, d) = ([z0, z1, z2], [h0, h1, h2], [d1, d2, d3]);
@@ -319,7 +325,25 @@ fn activation_sweep<F: Scalar>(
     }
 }
 
-/// `dst = a b` on one thread.
+/// `dst = a b` on one thread, leaving the vector unit clean for the element-wise loops.
 fn matmul<F: Scalar>(dst: MatMut<'_, F>, a: MatRef<'_, F>, b: MatRef<'_, F>) {
     faer::linalg::matmul::matmul(dst, Accum::Replace, a, b, F::one(), Par::Seq);
+    clear_upper_state();
+}
+
+/// `vzeroupper` after faer's AVX products. With the upper halves of the vector registers dirty,
+/// the element-wise loops (compiled for the baseline x86-64 instruction set, legacy SSE) ran 3x
+/// slower on the development machine: one 128k-element activation sweep took 1.15 ms after a
+/// product and 0.38 ms after a product followed by `vzeroupper` (shared/refs/speed-notes.md
+/// describes the same penalty for libm calls).
+#[inline]
+#[allow(unsafe_code)]
+fn clear_upper_state() {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx") {
+        // SAFETY: AVX is present (checked at run time), which is all the instruction needs. This
+        // function is compiled for the baseline instruction set, so no live value sits in the upper
+        // halves of the vector registers that `vzeroupper` clears; memory is untouched.
+        unsafe { std::arch::x86_64::_mm256_zeroupper() }
+    }
 }
