@@ -23,6 +23,7 @@ pub mod config;
 pub mod error;
 pub mod flight;
 pub mod optbench;
+pub mod pinn;
 pub mod replay;
 pub mod trajectory;
 pub mod tune;

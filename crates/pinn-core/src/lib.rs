@@ -39,7 +39,10 @@ pub use activation::Activation;
 pub use error::PinnError;
 pub use loss::{Head, LossKind, LossTerms, QuadLoss, QuadModel, QuadWeights, Residual, Streams};
 pub use mlp::{Mlp, MlpConfig, Workspace};
-pub use train::{Pinn, Schedule, TrainConfig, TrainOutcome, TrainStop, default_blocks, train};
+pub use train::{
+    Pinn, Schedule, Sweep, SweepPoint, TrainConfig, TrainOutcome, TrainStop, default_blocks, log_grid,
+    stability_sweep, train,
+};
 
 /// The floating-point types the network runs on (`f32`, `f64`): fracgrad's `Real` for the
 /// optimizers and faer's field for the products.

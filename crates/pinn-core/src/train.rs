@@ -349,3 +349,66 @@ pub fn train<F: Scalar, R: Residual, O: Optimizer<F>>(
     }
     finish(params, best_params, best, history, TrainStop::Completed)
 }
+
+/// One learning rate of a stability sweep.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SweepPoint {
+    /// The learning rate.
+    pub lr: f64,
+    /// How the short run ended.
+    pub stop: TrainStop,
+    /// Its first and last finite losses.
+    pub losses: (f64, f64),
+}
+
+impl SweepPoint {
+    /// Stable: the run completed and the loss went down.
+    pub fn stable(&self) -> bool {
+        self.stop == TrainStop::Completed && self.losses.1 < self.losses.0
+    }
+}
+
+/// A stability sweep: the short runs and the largest stable learning rate.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Sweep {
+    /// Epochs of each short run.
+    pub epochs: usize,
+    /// One point per learning rate, in the order given.
+    pub points: Vec<SweepPoint>,
+    /// The largest learning rate whose run was stable.
+    pub largest_stable: Option<f64>,
+}
+
+/// The log grid `10^(a + k/per_decade)` from `lo` to `hi` (inclusive within rounding).
+pub fn log_grid(lo: f64, hi: f64, per_decade: usize) -> Vec<f64> {
+    let (a, b) = (lo.log10(), hi.log10());
+    let steps = ((b - a) * per_decade as f64).round() as usize;
+    (0..=steps).map(|k| 10f64.powf(a + k as f64 / per_decade as f64)).collect()
+}
+
+/// Trains from `init` for `epochs` at each learning rate of `lrs` (constant schedule) with the
+/// optimizer `make_opt(lr)`, and records which runs stayed stable.
+pub fn stability_sweep<F: Scalar, R: Residual, O: Optimizer<F>>(
+    pinn: &mut Pinn<F, R>,
+    make_opt: impl Fn(f64) -> O,
+    init: &[F],
+    lrs: &[f64],
+    epochs: usize,
+) -> Sweep {
+    let cfg = TrainConfig { epochs, ..TrainConfig::default() };
+    let points: Vec<SweepPoint> = lrs
+        .iter()
+        .map(|&lr| {
+            let out = train(pinn, &make_opt(lr), init.to_vec(), &cfg, |_, _| {});
+            let first = out.history.first().map_or(f64::NAN, |t| t.total);
+            let last = out.history.last().map_or(f64::NAN, |t| t.total);
+            SweepPoint { lr, stop: out.stop, losses: (first, last) }
+        })
+        .collect();
+    let largest_stable = points
+        .iter()
+        .filter(|p| p.stable())
+        .map(|p| p.lr)
+        .fold(None, |m: Option<f64>, lr| Some(m.map_or(lr, |m| m.max(lr))));
+    Sweep { epochs, points, largest_stable }
+}

@@ -287,3 +287,36 @@ fn blocks_change_nothing_but_rounding_and_threads_change_nothing_at_all() {
     let (a, b) = (run(1), run(2));
     assert!(a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()));
 }
+
+#[test]
+fn stability_sweep_finds_the_edge() {
+    use pinn_core::{log_grid, stability_sweep};
+    let mlp = Mlp::new(MlpConfig {
+        hidden: vec![16],
+        outputs: 1,
+        activation: Activation::Tanh,
+        fourier: 0,
+        horizon_s: 3.0,
+    })
+    .unwrap();
+    let mut pinn =
+        Pinn::new(mlp.clone(), Head::identity(1), Oscillator { zeta: 0.1, w: 3.0 }, times(32, 3.0));
+    let init: Vec<f64> = mlp.init(2);
+    let lrs = log_grid(1e-5, 10.0, 2);
+    assert_eq!(lrs.len(), 13);
+    let sweep = stability_sweep(
+        &mut pinn,
+        |lr| Sgd::new(SgdConfig { lr, momentum: 0.99, ..SgdConfig::default() }).unwrap(),
+        &init,
+        &lrs,
+        100,
+    );
+    let edge = sweep.largest_stable.expect("small rates are stable");
+    assert!(edge < 10.0, "the largest rate diverges");
+    assert!(
+        sweep.points.iter().any(|p| p.lr > edge && matches!(p.stop, TrainStop::Diverged { .. })),
+        "{:?}",
+        sweep.points
+    );
+    assert!(sweep.points.iter().filter(|p| p.lr <= 1e-4).all(|p| p.stable()), "{:?}", sweep.points);
+}

@@ -60,6 +60,11 @@ impl Mixer {
         &self.allocation
     }
 
+    /// The inverse allocation matrix: squared speeds = `A^-1` wrench.
+    pub fn inverse(&self) -> &Matrix4<f64> {
+        &self.inverse
+    }
+
     /// The wrench `[T, tau_x, tau_y, tau_z]` produced by rotor speeds (no clamping).
     pub fn wrench(&self, speeds: &[f64; 4]) -> Vector4<f64> {
         self.allocation * Vector4::from_iterator(speeds.iter().map(|w| w * w))

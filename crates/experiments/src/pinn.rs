@@ -1,0 +1,159 @@
+//! The PINN of the spec on a trajectory: the quadcopter loss built from a vehicle and a path, the
+//! named options (Fourier features, output scaling, hard initial conditions, drag in the residual),
+//! and the plan's errors against the reference.
+
+use control_pid::FlatModel;
+use pinn_core::{Activation, Head, LossKind, Mlp, MlpConfig, Pinn, QuadLoss, QuadModel, QuadWeights, Scalar};
+use quad_dynamics::{Mixer, Vehicle};
+
+use crate::flight::desired_at;
+use crate::trajectory::Path;
+
+/// The PINN options of the spec. `paper()` is the literal paper cell; `tuned()` the options a
+/// prototype found to matter.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PinnOptions {
+    /// Hidden layers.
+    pub hidden: Vec<usize>,
+    /// Activation.
+    pub activation: Activation,
+    /// Fourier features K (0: off).
+    pub fourier: usize,
+    /// Output scaling (x, y = 2 raw; z = z0 + 2 raw; angles 0.2 raw; thrust m g (1 + 0.1 raw);
+    /// torques 0.02 raw).
+    pub output_scaling: bool,
+    /// Hard initial conditions with this time constant, s.
+    pub hard_ic_s: Option<f64>,
+    /// The vehicle's drag in the translational residual.
+    pub drag: bool,
+    /// Term weights.
+    pub weights: QuadWeights,
+    /// Per-term loss kind.
+    pub kind: LossKind,
+    /// Collocation points.
+    pub points: usize,
+}
+
+impl PinnOptions {
+    /// The literal paper configuration: plain network, unit weights, no options.
+    pub fn paper() -> Self {
+        Self {
+            hidden: vec![128; 6],
+            activation: Activation::Tanh,
+            fourier: 0,
+            output_scaling: false,
+            hard_ic_s: None,
+            drag: false,
+            weights: QuadWeights { physics: 1.0, tracking: 1.0, yaw: 1.0, initial: 1.0, rotor: 1.0 },
+            kind: LossKind::Mse,
+            points: 256,
+        }
+    }
+
+    /// The named options of the spec: Fourier features (K = 8), output scaling, weights of 100 on
+    /// tracking, yaw and initial conditions, hard initial conditions with t_c = 1 s, drag in the
+    /// residual.
+    pub fn tuned() -> Self {
+        Self {
+            fourier: 8,
+            output_scaling: true,
+            hard_ic_s: Some(1.0),
+            drag: true,
+            weights: QuadWeights { physics: 1.0, tracking: 100.0, yaw: 100.0, initial: 100.0, rotor: 1.0 },
+            ..Self::paper()
+        }
+    }
+}
+
+/// The quadcopter model of a vehicle, as pinn-core takes it.
+pub fn quad_model(vehicle: &Vehicle, drag: bool) -> QuadModel {
+    let inv = *Mixer::new(vehicle).inverse();
+    QuadModel {
+        mass: vehicle.mass_kg,
+        gravity: vehicle.gravity,
+        inertia: [vehicle.inertia.x, vehicle.inertia.y, vehicle.inertia.z],
+        rotor_inertia: if vehicle.gyroscopic { vehicle.rotor_inertia } else { 0.0 },
+        drag: drag.then(|| [vehicle.drag_coeff.x, vehicle.drag_coeff.y, vehicle.drag_coeff.z]),
+        alloc_inv: std::array::from_fn(|i| std::array::from_fn(|k| inv[(i, k)])),
+        // The paper's omega_p = w1 - w2 + w3 - w4 is minus the signed spin sum.
+        omega_p_signs: std::array::from_fn(|i| -vehicle.motors[i].spin),
+        speed_limits: (vehicle.speed_min, vehicle.speed_max),
+    }
+}
+
+/// The PINN problem for `path` on `vehicle` with `opts`, and its network.
+pub fn build<F: Scalar>(
+    vehicle: &Vehicle,
+    path: &Path,
+    opts: &PinnOptions,
+) -> Result<Pinn<F, QuadLoss>, pinn_core::PinnError> {
+    let horizon = path.duration();
+    let n = opts.points.max(2);
+    let times: Vec<f64> = (0..n).map(|j| horizon * j as f64 / (n - 1) as f64).collect();
+    let mlp = Mlp::new(MlpConfig {
+        hidden: opts.hidden.clone(),
+        outputs: 10,
+        activation: opts.activation,
+        fourier: opts.fourier,
+        horizon_s: horizon,
+    })?;
+    let start = path.start();
+    let q0 = [start.x, start.y, start.z, 0.0, 0.0, path.at(0.0).yaw];
+    let mg = vehicle.mass_kg * vehicle.gravity;
+    let mut head = Head::identity(10);
+    if opts.output_scaling {
+        head.scale = vec![2.0, 2.0, 2.0, 0.2, 0.2, 0.2, 0.1 * mg, 0.02, 0.02, 0.02];
+        head.offset = vec![0.0, 0.0, start.z, 0.0, 0.0, 0.0, mg, 0.0, 0.0, 0.0];
+    }
+    if let Some(tc) = opts.hard_ic_s {
+        // With hard initial conditions the state channels are deviations from q0.
+        head.offset[..6].iter_mut().for_each(|o| *o = 0.0);
+        head.hard_ic = Some((tc, q0.to_vec()));
+    }
+    let reference = times
+        .iter()
+        .map(|&t| {
+            let r = path.at(t);
+            [r.position.x, r.position.y, r.position.z, r.yaw]
+        })
+        .collect();
+    let loss = QuadLoss::new(quad_model(vehicle, opts.drag), opts.weights, opts.kind, &times, reference, q0);
+    Ok(Pinn::new(mlp, head, loss, times))
+}
+
+/// The plan's errors on a fine grid: position MAE and max (m) against the reference, roll/pitch
+/// MAE (rad) against the flatness attitude.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlanErrors {
+    /// Mean absolute position error over x, y, z, m.
+    pub position_mae: f64,
+    /// Largest absolute position error, m.
+    pub position_max: f64,
+    /// Mean absolute roll and pitch error, rad.
+    pub attitude_mae: f64,
+}
+
+/// Evaluates a trained plan every `dt` seconds.
+pub fn plan_errors<F: Scalar>(
+    pinn: &Pinn<F, QuadLoss>,
+    params: &[F],
+    vehicle: &Vehicle,
+    path: &Path,
+    dt: f64,
+) -> PlanErrors {
+    let n = (path.duration() / dt).round() as usize + 1;
+    let times: Vec<f64> = (0..n).map(|k| k as f64 * dt).collect();
+    let q = pinn.predict(params, &times);
+    let model = FlatModel::of(vehicle);
+    let (mut pos, mut pmax, mut att) = (0.0, 0.0f64, 0.0);
+    for (j, &t) in times.iter().enumerate() {
+        let d = desired_at(&model, path, t);
+        for k in 0..3 {
+            let e = (q[j * 10 + k] - d[k]).abs();
+            pos += e;
+            pmax = pmax.max(e);
+        }
+        att += (q[j * 10 + 3] - d[3]).abs() + (q[j * 10 + 4] - d[4]).abs();
+    }
+    PlanErrors { position_mae: pos / (3 * n) as f64, position_max: pmax, attitude_mae: att / (2 * n) as f64 }
+}
