@@ -1,37 +1,48 @@
-//! Trains the PINN of the spec on the star with the named options and Adam (1e-3 decaying
-//! exponentially to 1e-4) and prints the plan's errors against the reference.
+//! Trains the PINN of the spec on the star with the named options and prints the plan's errors
+//! against the reference. With Adam the rate decays exponentially from `LR` to `LR / 10`; the
+//! other optimizers keep the paper's settings (momentum 0.99, order 1.5) at a constant `LR`.
 //!
-//! Run: `cargo run --release -p experiments --example pinn_star -- [EPOCHS] [POINTS] [SEED]`
-//! (defaults 10000 256 0).
+//! Run: `cargo run --release -p experiments --example pinn_star -- [EPOCHS] [POINTS] [SEED] [OPTIMIZER] [LR]`
+//! (defaults 10000 256 0 adam 1e-3; OPTIMIZER one of adam, sgd, rlfgd, cfgd, glfgd).
 
 use experiments::config::ExperimentConfig;
 use experiments::pinn::{PinnOptions, build, plan_errors};
 use experiments::trajectory::Path;
-use fracgrad::{Adam, AdamConfig};
+use fracgrad::{Adam, AdamConfig, AnyOptimizer, FracConfig, FracGd, FracKind, Sgd, SgdConfig};
 use pinn_core::{Schedule, TrainConfig, train};
 use quad_dynamics::Vehicle;
 use std::time::Instant;
 
 fn main() {
-    let args: Vec<usize> =
-        std::env::args().skip(1).map(|a| a.parse().expect("EPOCHS POINTS SEED are integers")).collect();
-    let epochs = args.first().copied().unwrap_or(10_000);
-    let points = args.get(1).copied().unwrap_or(256);
-    let seed = args.get(2).copied().unwrap_or(0) as u64;
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let int =
+        |i: usize, d: usize| args.get(i).map_or(d, |a| a.parse().expect("EPOCHS POINTS SEED are integers"));
+    let (epochs, points, seed) = (int(0, 10_000), int(1, 256), int(2, 0) as u64);
+    let name = args.get(3).map_or("adam", String::as_str);
+    let lr: f64 = args.get(4).map_or(1e-3, |a| a.parse().expect("LR is a number"));
     let vehicle = Vehicle::paper();
     let path = Path::new(&ExperimentConfig::star().trajectory).expect("valid star");
     let opts = PinnOptions { points, ..PinnOptions::tuned() };
     let mut pinn = build::<f32>(&vehicle, &path, &opts).expect("valid network");
-    let adam = Adam::new(AdamConfig { lr: 1e-3, ..AdamConfig::default() }).expect("valid");
-    let cfg = TrainConfig {
-        epochs,
-        schedule: Schedule::Exponential { final_factor: 0.1 },
-        keep_best: true,
-        ..TrainConfig::default()
+    let frac = |kind| {
+        AnyOptimizer::Frac(FracGd::new(FracConfig { lr, ..FracConfig::of_kind(kind) }).expect("valid"))
     };
+    let opt = match name {
+        "adam" => AnyOptimizer::Adam(Adam::new(AdamConfig { lr, ..AdamConfig::default() }).expect("valid")),
+        "sgd" => AnyOptimizer::Sgd(
+            Sgd::new(SgdConfig { lr, momentum: 0.99, ..SgdConfig::default() }).expect("valid"),
+        ),
+        "rlfgd" => frac(FracKind::RiemannLiouville),
+        "cfgd" => frac(FracKind::Caputo),
+        "glfgd" => frac(FracKind::GrunwaldLetnikov),
+        other => panic!("unknown optimizer `{other}`: expected adam, sgd, rlfgd, cfgd or glfgd"),
+    };
+    let schedule =
+        if name == "adam" { Schedule::Exponential { final_factor: 0.1 } } else { Schedule::Constant };
+    let cfg = TrainConfig { epochs, schedule, keep_best: true, ..TrainConfig::default() };
     let params = pinn.mlp().init(seed);
     let t0 = Instant::now();
-    let out = train(&mut pinn, &adam, params, &cfg, |e, t| {
+    let out = train(&mut pinn, &opt, params, &cfg, |e, t| {
         if (e + 1) % 1000 == 0 {
             eprintln!("epoch {:>6}: loss {:.4e}  ({:.1} s)", e + 1, t.total, t0.elapsed().as_secs_f64());
         }
@@ -39,8 +50,7 @@ fn main() {
     let wall = t0.elapsed().as_secs_f64();
     let err = plan_errors(&pinn, &out.params, &vehicle, &path, 0.005);
     println!(
-        "{} epochs, N = {points}, seed {seed}: {} in {wall:.1} s; best loss {:.4e} at epoch {}; position MAE {:.3} cm (max {:.3} cm), roll/pitch MAE {:.2} mrad",
-        epochs,
+        "{name} at lr {lr:e}, {epochs} epochs, N = {points}, seed {seed}: {} in {wall:.1} s; best loss {:.4e} at epoch {}; position MAE {:.3} cm (max {:.3} cm), roll/pitch MAE {:.2} mrad",
         out.stop,
         out.best.0,
         out.best.1,
