@@ -157,3 +157,36 @@ pub fn plan_errors<F: Scalar>(
     }
     PlanErrors { position_mae: pos / (3 * n) as f64, position_max: pmax, attitude_mae: att / (2 * n) as f64 }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::ExperimentConfig;
+    use fracgrad::{Adam, AdamConfig};
+    use pinn_core::{Schedule, TrainConfig, TrainStop, train};
+
+    #[test]
+    fn a_small_pinn_learns_the_star() {
+        let vehicle = Vehicle::paper();
+        let path = Path::new(&ExperimentConfig::star().trajectory).unwrap();
+        let opts = PinnOptions { hidden: vec![32, 32], points: 64, ..PinnOptions::tuned() };
+        let mut pinn = build::<f64>(&vehicle, &path, &opts).unwrap();
+        let init = pinn.mlp().init(0);
+        let before = plan_errors(&pinn, &init, &vehicle, &path, 0.05);
+        let adam = Adam::new(AdamConfig { lr: 3e-3, ..AdamConfig::default() }).unwrap();
+        let cfg = TrainConfig {
+            epochs: 600,
+            schedule: Schedule::Exponential { final_factor: 0.1 },
+            keep_best: true,
+            ..TrainConfig::default()
+        };
+        let out = train(&mut pinn, &adam, init, &cfg, |_, _| {});
+        assert_eq!(out.stop, TrainStop::Completed);
+        let after = plan_errors(&pinn, &out.params, &vehicle, &path, 0.05);
+        // Measured when written: 1.22 m before, 0.8 cm after (f64, this seed).
+        assert!(after.position_mae < 0.03, "{before:?} -> {after:?}");
+        // Hard initial conditions: the plan starts hovering at V_0.
+        let q = pinn.predict(&out.params, &[0.0]);
+        assert!((q[1] - 2.0).abs() < 1e-12 && (q[2] - 1.5).abs() < 1e-12);
+    }
+}
