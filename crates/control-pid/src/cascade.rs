@@ -235,6 +235,20 @@ pub struct CascadeState {
     pub rate: [LoopState; 3],
 }
 
+/// A model feedforward for the cascade: the force beyond gravity compensation for the velocity
+/// loops (world, N), the body rates the planned attitude turns at (rad/s) and the body torques
+/// (N m). PID+FF computes it from differential flatness ([`Cascade::flatness_feedforward`]); the
+/// PINN controller from its network.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Feedforward {
+    /// Force added to the velocity loops' output, world ENU, N (without `m g`).
+    pub force: Vector3<f64>,
+    /// Body rates of the planned attitude, rad/s.
+    pub omega: Vector3<f64>,
+    /// Body torques, N m.
+    pub torque: Vector3<f64>,
+}
+
 /// What the cascade commands at one tick, and why.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CascadeCommand {
@@ -326,6 +340,33 @@ impl Controller for Cascade {
     }
 
     fn update(&self, s: &mut CascadeState, r: &FlatOutput, x: &StateVector) -> CascadeCommand {
+        let ff = self.raw.feedforward.then(|| self.flatness_feedforward(r));
+        self.update_with(s, r, ff.as_ref(), x)
+    }
+}
+
+impl Cascade {
+    /// The flatness feedforward of a reference (what PID+FF adds).
+    pub fn flatness_feedforward(&self, r: &FlatOutput) -> Feedforward {
+        let m = &self.model;
+        let fs = flat_state(m, r);
+        Feedforward {
+            force: thrust_vector(m, &r.velocity, &r.acceleration)
+                - Vector3::new(0.0, 0.0, m.mass * m.gravity),
+            omega: fs.omega,
+            torque: fs.torque,
+        }
+    }
+
+    /// One tick with an explicit feedforward (`None`: pure feedback). The position and velocity
+    /// references and the yaw come from `r`; its higher derivatives are not used here.
+    pub fn update_with(
+        &self,
+        s: &mut CascadeState,
+        r: &FlatOutput,
+        ff: Option<&Feedforward>,
+        x: &StateVector,
+    ) -> CascadeCommand {
         let (p, v) = (block(x, idx::POS), block(x, idx::VEL));
         let omega = block(x, idx::OMEGA);
         let rot = rotation_matrix(&block(x, idx::EULER));
@@ -340,17 +381,13 @@ impl Controller for Cascade {
         }
         v_sp.z = v_sp.z.clamp(-self.v_z_max, self.v_z_max);
 
-        // Velocity loops (N), gravity compensation and, for PID+FF, the flatness force.
-        let ff = if self.raw.feedforward {
-            thrust_vector(m, &r.velocity, &r.acceleration) - Vector3::new(0.0, 0.0, m.mass * m.gravity)
-        } else {
-            Vector3::zeros()
-        };
+        // Velocity loops (N), gravity compensation and the feedforward force.
+        let ff_force = ff.map_or(Vector3::zeros(), |f| f.force);
         let mut f = Vector3::zeros();
         for i in 0..3 {
             f[i] = self.velocity[i].update(
                 &mut s.velocity[i],
-                &Setpoint { value: v_sp[i], feedforward: ff[i] },
+                &Setpoint { value: v_sp[i], feedforward: ff_force[i] },
                 &v[i],
             );
         }
@@ -367,18 +404,17 @@ impl Controller for Cascade {
         let r_d = attitude_from_thrust(&f, r.yaw);
         let thrust = f.dot(&rot.column(2)).max(0.0);
 
-        // Attitude P on the rotation error, plus the flatness rates for PID+FF.
+        // Attitude P on the rotation error, plus the feedforward rates.
         let e = rot.transpose() * r_d;
         let e_r = 0.5 * Vector3::new(e[(1, 2)] - e[(2, 1)], e[(2, 0)] - e[(0, 2)], e[(0, 1)] - e[(1, 0)]);
-        let flat = self.raw.feedforward.then(|| flat_state(m, r));
         let mut w_sp = -self.kp_att.component_mul(&e_r);
-        if let Some(fs) = &flat {
-            w_sp += e * fs.omega;
+        if let Some(f) = ff {
+            w_sp += e * f.omega;
         }
         let w_sp = w_sp.zip_map(&self.rate_max, |w, lim| w.clamp(-lim, lim));
 
-        // Rate loops (N m), plus the flatness torques for PID+FF.
-        let tau_ff = flat.map_or(Vector3::zeros(), |fs| fs.torque);
+        // Rate loops (N m), plus the feedforward torques.
+        let tau_ff = ff.map_or(Vector3::zeros(), |f| f.torque);
         let mut tau = Vector3::zeros();
         for i in 0..3 {
             tau[i] = self.rate[i].update(

@@ -34,7 +34,7 @@ pub mod flatness;
 pub mod fopid;
 pub mod pid;
 
-pub use cascade::{Cascade, CascadeCommand, CascadeState, LoopKind, RawCascade};
+pub use cascade::{Cascade, CascadeCommand, CascadeState, Feedforward, LoopKind, RawCascade};
 pub use controller::{Controller, LoopController, LoopState, Setpoint};
 pub use error::{ControlError, FieldError};
 pub use flatness::{FlatModel, FlatOutput, FlatState, flat_state};
