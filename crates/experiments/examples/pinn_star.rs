@@ -2,11 +2,17 @@
 //! against the reference. With Adam the rate decays exponentially from `LR` to `LR / 10`; the
 //! other optimizers keep the paper's settings (momentum 0.99, order 1.5) at a constant `LR`.
 //!
+//! Then it flies the PINN controller (the cascade of configs/controllers/pid-tuned.toml around the
+//! planned states, with the network's thrust, rates and torques as feedforward) and, beside it,
+//! the tuned PID and PID+FF, and prints the flights' MAE per axis against the star.
+//!
 //! Run: `cargo run --release -p experiments --example pinn_star -- [EPOCHS] [POINTS] [SEED] [OPTIMIZER] [LR]`
 //! (defaults 10000 256 0 adam 1e-3; OPTIMIZER one of adam, sgd, rlfgd, cfgd, glfgd).
 
+use control_pid::Cascade;
 use experiments::config::ExperimentConfig;
-use experiments::pinn::{PinnOptions, build, plan_errors};
+use experiments::flight::{AXES, Flight, Perturbation, fly, fly_with};
+use experiments::pinn::{PinnOptions, Plan, build, plan_errors};
 use experiments::trajectory::Path;
 use fracgrad::{Adam, AdamConfig, AnyOptimizer, FracConfig, FracGd, FracKind, Sgd, SgdConfig};
 use pinn_core::{Schedule, TrainConfig, train};
@@ -58,4 +64,27 @@ fn main() {
         err.position_max * 100.0,
         err.attitude_mae * 1e3
     );
+
+    let cfg = ExperimentConfig::star();
+    let opts = cfg.sim.options();
+    let dt = 1.0 / opts.tick_hz;
+    let pid = Cascade::from_toml(include_str!("../../../configs/controllers/pid-tuned.toml"), &vehicle, dt)
+        .expect("valid");
+    let pidff =
+        Cascade::from_toml(include_str!("../../../configs/controllers/pidff-tuned.toml"), &vehicle, dt)
+            .expect("valid");
+    let plan = Plan::sample(&pinn, &out.params, &vehicle, &path, opts.tick_hz);
+    let show = |name: &str, f: &Flight| {
+        let m: Vec<String> = f.metrics.axes.iter().map(|a| format!("{:.3e}", a.mae)).collect();
+        println!("| {name} | {} | {} |", m.join(" | "), f.clipped_ticks);
+    };
+    println!("| flight | {} | clipped ticks |", AXES.map(|a| format!("MAE {a}")).join(" | "));
+    println!("| --- | --- | --- | --- | --- | --- | --- | --- |");
+    let p = Perturbation::default();
+    match fly_with(&pid, &vehicle, &path, &opts, p, |t| plan.guide(t)) {
+        Ok(f) => show(&format!("PINN ({name}) + pid-tuned cascade"), &f),
+        Err(e) => println!("| PINN ({name}) | diverged: {e} |"),
+    }
+    show("pid-tuned", &fly(&pid, &vehicle, &path, &opts, p).expect("flies"));
+    show("pidff-tuned", &fly(&pidff, &vehicle, &path, &opts, p).expect("flies"));
 }

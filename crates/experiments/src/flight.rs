@@ -114,7 +114,8 @@ pub fn desired_at(model: &FlatModel, path: &Path, t: f64) -> [f64; 6] {
 }
 
 /// Flies `cascade` along `path` on `vehicle` from a hover at the path's start, with RK4 at the
-/// given substep and tick rate of `opts` (its duration is the path's) and the perturbation.
+/// given substep and tick rate of `opts` (its duration is the path's) and the perturbation. The
+/// cascade's own feedforward setting applies (PID+FF: flatness).
 pub fn fly(
     cascade: &Cascade,
     vehicle: &Vehicle,
@@ -122,13 +123,32 @@ pub fn fly(
     opts: &SimOptions,
     perturbation: Perturbation,
 ) -> Result<Flight, DynamicsError> {
+    let ff = cascade.feedforward();
+    fly_with(cascade, vehicle, path, opts, perturbation, |t| {
+        let r = path.at(t);
+        let f = ff.then(|| cascade.flatness_feedforward(&r));
+        (r, f)
+    })
+}
+
+/// As [`fly`], with the cascade's reference and feedforward at each tick from `guide(t)` (for
+/// example a PINN's plan). The errors are always against `path`.
+pub fn fly_with(
+    cascade: &Cascade,
+    vehicle: &Vehicle,
+    path: &Path,
+    opts: &SimOptions,
+    perturbation: Perturbation,
+    mut guide: impl FnMut(f64) -> (control_pid::FlatOutput, Option<control_pid::Feedforward>),
+) -> Result<Flight, DynamicsError> {
     let plant = Quadcopter::new(slowed(vehicle, perturbation.motor_slowdown));
     let x0 = plant.hover_state(path.start());
     let opts = SimOptions { duration_s: path.duration(), latency_s: perturbation.latency_s, ..*opts };
     let mut state = cascade.init(&x0);
     let mut clipped_ticks = 0;
     let record = simulate(&plant, &Rk4, &Wind::None, &x0, &opts, |t, x| {
-        let cmd = cascade.update(&mut state, &path.at(t), x);
+        let (r, ff) = guide(t);
+        let cmd = cascade.update_with(&mut state, &r, ff.as_ref(), x);
         clipped_ticks += usize::from(cmd.clipped);
         cmd.rotor_speeds
     })?;

@@ -158,6 +158,65 @@ pub fn plan_errors<F: Scalar>(
     PlanErrors { position_mae: pos / (3 * n) as f64, position_max: pmax, attitude_mae: att / (2 * n) as f64 }
 }
 
+/// A trained plan sampled at the controller's ticks: what the PINN controller feeds the cascade.
+#[derive(Debug, Clone)]
+pub struct Plan {
+    tick_hz: f64,
+    n: usize,
+    q: Vec<f64>,
+    mass: f64,
+    gravity: f64,
+}
+
+impl Plan {
+    /// Samples the trained network at every tick of `path` at `tick_hz`.
+    pub fn sample<F: Scalar>(
+        pinn: &Pinn<F, QuadLoss>,
+        params: &[F],
+        vehicle: &Vehicle,
+        path: &Path,
+        tick_hz: f64,
+    ) -> Self {
+        let n = (path.duration() * tick_hz).round() as usize + 1;
+        let times: Vec<f64> = (0..n).map(|k| k as f64 / tick_hz).collect();
+        Self { tick_hz, n, q: pinn.predict(params, &times), mass: vehicle.mass_kg, gravity: vehicle.gravity }
+    }
+
+    /// The cascade's reference (planned position, velocity, acceleration and yaw) and the
+    /// network's feedforward at `t`: its thrust along its attitude, its Euler rates as body rates
+    /// (`omega = W(eta) eta'`), its torques.
+    pub fn guide(&self, t: f64) -> (control_pid::FlatOutput, Option<control_pid::Feedforward>) {
+        let k = ((t * self.tick_hz).round() as usize).min(self.n - 1);
+        let g = |s: usize, c: usize| self.q[pinn_core::loss::at(10, self.n, s, k, c)];
+        let v3 = |s: usize| nalgebra::Vector3::new(g(s, 0), g(s, 1), g(s, 2));
+        let eta = nalgebra::Vector3::new(g(0, 3), g(0, 4), g(0, 5));
+        let eta_dot = nalgebra::Vector3::new(g(1, 3), g(1, 4), g(1, 5));
+        let (sf, cf) = eta.x.sin_cos();
+        let (st, ct) = eta.y.sin_cos();
+        let omega = nalgebra::Vector3::new(
+            eta_dot.x - st * eta_dot.z,
+            cf * eta_dot.y + sf * ct * eta_dot.z,
+            -sf * eta_dot.y + cf * ct * eta_dot.z,
+        );
+        let rot = quad_dynamics::rotation::rotation_matrix(&eta);
+        let force = rot.column(2) * g(0, 6) - nalgebra::Vector3::new(0.0, 0.0, self.mass * self.gravity);
+        let r = control_pid::FlatOutput {
+            position: v3(0),
+            velocity: v3(1),
+            acceleration: v3(2),
+            yaw: eta.z,
+            yaw_rate: eta_dot.z,
+            ..control_pid::FlatOutput::default()
+        };
+        let ff = control_pid::Feedforward {
+            force,
+            omega,
+            torque: nalgebra::Vector3::new(g(0, 7), g(0, 8), g(0, 9)),
+        };
+        (r, Some(ff))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
