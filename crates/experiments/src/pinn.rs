@@ -247,5 +247,27 @@ mod tests {
         // Hard initial conditions: the plan starts hovering at V_0.
         let q = pinn.predict(&out.params, &[0.0]);
         assert!((q[1] - 2.0).abs() < 1e-12 && (q[2] - 1.5).abs() < 1e-12);
+
+        // The PINN controller flies that plan with the tuned PID cascade around it.
+        let opts = ExperimentConfig::star().sim.options();
+        let pid = control_pid::Cascade::from_toml(
+            include_str!("../../../configs/controllers/pid-tuned.toml"),
+            &vehicle,
+            1.0 / opts.tick_hz,
+        )
+        .unwrap();
+        let plan = Plan::sample(&pinn, &out.params, &vehicle, &path, opts.tick_hz);
+        let f = crate::flight::fly_with(
+            &pid,
+            &vehicle,
+            &path,
+            &opts,
+            crate::flight::Perturbation::default(),
+            |t| plan.guide(t),
+        )
+        .unwrap();
+        // Measured when written: x, y MAE 9.0e-3 and 9.6e-3 m.
+        assert_eq!(f.clipped_ticks, 0);
+        assert!(f.metrics.axes[0].mae < 0.02 && f.metrics.axes[1].mae < 0.02, "{:?}", f.metrics);
     }
 }
