@@ -22,6 +22,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// The main job: fly the baselines and the PINN controllers on the config's trajectory, print the tables and write results/<run-id>/
+    Run(RunArgs),
     /// Replay piecewise-constant rotor speed commands from a hover at the origin and write the trajectory
     Simulate(SimulateArgs),
     /// Fly a controller file along a trajectory and print the paper's error metrics
@@ -52,6 +54,18 @@ struct FlyArgs {
     /// Write the flown trajectory as CSV here
     #[arg(long)]
     out: Option<PathBuf>,
+}
+
+#[derive(clap::Args)]
+struct RunArgs {
+    /// Experiment config (TOML); default: configs/star.toml (compiled in)
+    config: Option<PathBuf>,
+    /// Where the run folder is made
+    #[arg(long, default_value = "results")]
+    out_dir: PathBuf,
+    /// Override the config's training epochs
+    #[arg(long)]
+    epochs: Option<usize>,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -153,6 +167,7 @@ fn main() {
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Simulate(args) => simulate(args),
+        Command::Run(args) => run_main(args),
         Command::Optbench(args) => optbench(args),
         Command::Fly(args) => fly(args),
         Command::Tune(args) => tune(args),
@@ -268,6 +283,93 @@ fn fly(args: FlyArgs) -> Result<()> {
         write_atomically(out, |f| Ok(write_trajectory_csv(f, &flight.record)?))?;
         eprintln!("wrote {}", out.display());
     }
+    Ok(())
+}
+
+fn run_main(args: RunArgs) -> Result<()> {
+    use experiments::config::{ExperimentConfig, STAR_TOML};
+    use experiments::run::{RunProgress, csv, markdown, prepare, run};
+    let (cfg_text, cfg_name) = read_or_default(&args.config, ("configs/star.toml", STAR_TOML))?;
+    let mut cfg =
+        ExperimentConfig::from_toml(&cfg_text).with_context(|| format!("experiment config {cfg_name}"))?;
+    if let Some(e) = args.epochs {
+        cfg.run.epochs = e;
+    }
+    let vehicle = Vehicle::paper();
+    let read = |name: &str| if name.ends_with(".toml") { std::fs::read_to_string(name).ok() } else { None };
+    // Every check before any work starts.
+    prepare(&cfg, &vehicle, &read).with_context(|| format!("experiment config {cfg_name}"))?;
+    cfg.sim.options().validate().with_context(|| format!("experiment config {cfg_name}, [sim]"))?;
+    let revision = git_revision();
+    let started =
+        std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
+    let dir = args.out_dir.join(format!("run-{started}"));
+    let bar = indicatif::ProgressBar::new(cfg.run.epochs as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{msg:50} {bar:30} {pos}/{len} ({elapsed}, eta {eta})")
+            .expect("valid template"),
+    );
+    let t0 = Instant::now();
+    let mut phase = String::new();
+    let rows = run(&cfg, &vehicle, &read, &mut |p| match p {
+        RunProgress::Phase(s) => {
+            bar.println(&s);
+            bar.set_position(0);
+            phase = s;
+            bar.set_message(phase.clone());
+        }
+        RunProgress::Epoch { epoch, loss, .. } => {
+            if epoch % 50 == 0 {
+                bar.set_position(epoch as u64);
+                bar.set_message(format!("{phase} (loss {loss:.3e})"));
+            }
+        }
+    })?;
+    bar.finish_and_clear();
+    let table = markdown(&rows);
+    print!("{table}");
+    let meta = serde_json::json!({
+        "config": cfg_name,
+        "seed": cfg.run.seed,
+        "git_revision": revision,
+        "started_unix_s": started,
+        "wall_s": t0.elapsed().as_secs_f64(),
+        "rows": rows,
+    });
+    let write_text = |name: &str, text: &str| -> Result<()> {
+        write_atomically(&dir.join(name), |f| {
+            use std::io::Write;
+            Ok(f.write_all(text.as_bytes())?)
+        })
+    };
+    write_text(
+        "summary.md",
+        &format!(
+            "# quadpinn run {started}
+
+config {cfg_name}, seed {}, git {revision}
+
+{table}",
+            cfg.run.seed
+        ),
+    )?;
+    write_text("metrics.csv", &csv(&rows))?;
+    write_text("metrics.json", &serde_json::to_string_pretty(&meta)?)?;
+    write_text("config.toml", &toml::to_string(&cfg).context("serializing the resolved config")?)?;
+    for r in &rows {
+        if let Some(rec) = &r.record {
+            let slug: String = r
+                .model
+                .chars()
+                .map(|c| if c.is_ascii_alphanumeric() || c == '-' { c.to_ascii_lowercase() } else { '_' })
+                .collect();
+            write_atomically(
+                &dir.join("trajectories").join(format!("{}.csv", slug.trim_matches('_'))),
+                |f| Ok(write_trajectory_csv(f, rec)?),
+            )?;
+        }
+    }
+    eprintln!("wrote {} in {:.1} s", dir.display(), t0.elapsed().as_secs_f64());
     Ok(())
 }
 

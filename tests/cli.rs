@@ -132,3 +132,77 @@ fn bad_options_are_named() {
     expect_error(&["simulate", "--substep-s", "0.01"], &["substep_s", "tick period"]);
     expect_error(&["simulate", "--duration=-1"], &["duration_s", "> 0"]);
 }
+
+const TINY_RUN: &str = r#"
+[trajectory]
+kind = "star"
+radius_m = 2.0
+altitude_m = 1.5
+vertices = 5
+step = 2
+start_angle_deg = 90.0
+initial_hover_s = 2.0
+leg_s = 3.64
+pause_s = 1.0
+
+[sim]
+tick_hz = 200.0
+substep_s = 0.001
+
+[run]
+controllers = ["pid-tuned", "pidff-tuned"]
+optimizers = ["adam", "glfgd"]
+epochs = 60
+points = 24
+hidden = [12, 12]
+sweep_lr = [1e-6, 1e-4]
+sweep_per_decade = 1
+sweep_epochs = 10
+"#;
+
+#[test]
+fn run_writes_tables_config_and_trajectories() {
+    let dir = scratch("run");
+    let cfg = dir.join("tiny.toml");
+    std::fs::write(&cfg, TINY_RUN).unwrap();
+    let out = dir.join("results");
+    let o = quadpinn(&["run", cfg.to_str().unwrap(), "--out-dir", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let table = String::from_utf8_lossy(&o.stdout);
+    for model in ["PID (pid-tuned)", "PID+FF (pidff-tuned)", "PINN (adam)", "PINN (glfgd)"] {
+        assert!(table.contains(model), "{model} missing from:\n{table}");
+    }
+    let run = std::fs::read_dir(&out).unwrap().next().unwrap().unwrap().path();
+    for f in ["summary.md", "metrics.csv", "metrics.json", "config.toml", "trajectories/pid__pid-tuned.csv"] {
+        assert!(run.join(f).is_file(), "{f} missing in {}", run.display());
+    }
+    let csv = std::fs::read_to_string(run.join("metrics.csv")).unwrap();
+    assert!(csv.lines().filter(|l| l.contains("PID (pid-tuned)")).count() == 6, "{csv}");
+    let meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("metrics.json")).unwrap()).unwrap();
+    assert_eq!(meta["seed"], 0);
+    assert!(meta["git_revision"].is_string());
+    // The resolved config reads back as the same experiment.
+    let back = std::fs::read_to_string(run.join("config.toml")).unwrap();
+    assert!(back.contains("epochs = 60") && back.contains("glfgd"), "{back}");
+}
+
+#[test]
+fn run_rejects_bad_configs_before_any_work() {
+    let dir = scratch("run-bad");
+    let cases: [(&str, &str, &[&str]); 3] = [
+        ("optimizers = [\"adam\", \"glfgd\"]", "optimizers = [\"lbfgs\"]", &["lbfgs", "adam", "glfgd"]),
+        ("epochs = 60", "epochs = 0", &["run.epochs", "at least 1"]),
+        (
+            "controllers = [\"pid-tuned\", \"pidff-tuned\"]",
+            "controllers = [\"nope\"]",
+            &["controller `nope`", "pid-tuned"],
+        ),
+    ];
+    for (i, (from, to, needles)) in cases.iter().enumerate() {
+        let cfg = dir.join(format!("bad{i}.toml"));
+        std::fs::write(&cfg, TINY_RUN.replace(from, to)).unwrap();
+        expect_error(&["run", cfg.to_str().unwrap(), "--out-dir", dir.join("r").to_str().unwrap()], needles);
+        assert!(!dir.join("r").exists(), "nothing written for a bad config");
+    }
+}

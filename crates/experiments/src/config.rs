@@ -30,6 +30,72 @@ pub struct ExperimentConfig {
     pub trajectory: TrajectoryConfig,
     /// Simulation rates.
     pub sim: SimConfig,
+    /// What `quadpinn run` flies (the defaults of [`RunConfig`] when absent).
+    #[serde(default)]
+    pub run: RunConfig,
+}
+
+/// Which optimizer trains a PINN in `quadpinn run`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RunOptimizer {
+    /// Adam from `adam_lr` decaying exponentially to a tenth of it.
+    Adam,
+    /// SGD with the paper's momentum 0.99 at its stable rate (sweep).
+    Sgd,
+    /// RLFGD (spec defaults) at its stable rate.
+    Rlfgd,
+    /// CFGD at its stable rate.
+    Cfgd,
+    /// GLFGD at its stable rate.
+    Glfgd,
+}
+
+/// The `[run]` section: the baselines, the PINN and its training.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RunConfig {
+    /// Base seed (network initialisation).
+    pub seed: u64,
+    /// Baseline controller files: names of the bundled files in configs/controllers (without
+    /// `.toml`) or paths.
+    pub controllers: Vec<String>,
+    /// The cascade the PINN controller closes around its plan.
+    pub pinn_cascade: String,
+    /// Optimizers to train the PINN with, one PINN each.
+    pub optimizers: Vec<RunOptimizer>,
+    /// Training epochs.
+    pub epochs: usize,
+    /// Collocation points.
+    pub points: usize,
+    /// Hidden layers of the network.
+    pub hidden: Vec<usize>,
+    /// Adam's initial learning rate.
+    pub adam_lr: f64,
+    /// The log grid of the stability sweep for the other optimizers: `[lo, hi]` and points per decade.
+    pub sweep_lr: [f64; 2],
+    /// Points per decade of the sweep.
+    pub sweep_per_decade: usize,
+    /// Epochs of each sweep run.
+    pub sweep_epochs: usize,
+}
+
+impl Default for RunConfig {
+    fn default() -> Self {
+        Self {
+            seed: 0,
+            controllers: vec!["pid-tuned".into(), "fopid-tuned".into(), "pidff-tuned".into()],
+            pinn_cascade: "pid-tuned".into(),
+            optimizers: vec![RunOptimizer::Adam, RunOptimizer::Glfgd],
+            epochs: 10_000,
+            points: 256,
+            hidden: vec![128; 6],
+            adam_lr: 1e-3,
+            sweep_lr: [1e-7, 1e-3],
+            sweep_per_decade: 2,
+            sweep_epochs: 200,
+        }
+    }
 }
 
 /// configs/star.toml, compiled in.

@@ -25,6 +25,7 @@ pub mod flight;
 pub mod optbench;
 pub mod pinn;
 pub mod replay;
+pub mod run;
 pub mod trajectory;
 pub mod tune;
 
