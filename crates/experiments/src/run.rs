@@ -130,13 +130,24 @@ fn optimizer(kind: RunOptimizer, lr: f64) -> AnyOptimizer {
     }
 }
 
+/// A validated run: the trajectory, the named baseline cascades and the PINN's cascade.
+#[derive(Debug, Clone)]
+pub struct Prepared {
+    /// The reference trajectory.
+    pub path: Path,
+    /// Baselines by name.
+    pub baselines: Vec<(String, Cascade)>,
+    /// The cascade the PINN controller closes.
+    pub pinn_cascade: Cascade,
+}
+
 /// Validates the `[run]` section and resolves the controllers before any work starts.
 /// `read(name)` returns the text of a non-bundled controller (a path).
 pub fn prepare(
     cfg: &ExperimentConfig,
     vehicle: &Vehicle,
     read: &dyn Fn(&str) -> Option<String>,
-) -> Result<(Path, Vec<(String, Cascade)>, Cascade), RunError> {
+) -> Result<Prepared, RunError> {
     let r = &cfg.run;
     let bad = |name, value: String, expected| Err(RunError::InvalidRun { name, value, expected });
     if r.epochs == 0 {
@@ -176,7 +187,7 @@ pub fn prepare(
         baselines.push((name.clone(), controller(vehicle, name, &text(name)?, dt)?));
     }
     let pinn_cascade = controller(vehicle, &r.pinn_cascade, &text(&r.pinn_cascade)?, dt)?;
-    Ok((path, baselines, pinn_cascade))
+    Ok(Prepared { path, baselines, pinn_cascade })
 }
 
 /// Runs everything (see the module docs). A diverged PINN is a row with its status, never an error.
@@ -186,7 +197,7 @@ pub fn run(
     read: &dyn Fn(&str) -> Option<String>,
     progress: &mut dyn FnMut(RunProgress),
 ) -> Result<Vec<RunRow>, RunError> {
-    let (path, baselines, pinn_cascade) = prepare(cfg, vehicle, read)?;
+    let Prepared { path, baselines, pinn_cascade } = prepare(cfg, vehicle, read)?;
     let opts = cfg.sim.options();
     opts.validate()?;
     let r = &cfg.run;
