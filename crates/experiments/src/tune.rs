@@ -89,38 +89,25 @@ pub fn gain_knobs() -> Vec<Knob> {
     ]
 }
 
-/// The fractional orders of the velocity and rate loops (for `kind = "fopid"` loops).
+/// The fractional orders of the velocity and rate loops (for `kind = "fopid"` loops), x and y
+/// (p and q) moved together.
 pub fn order_knobs() -> Vec<Knob> {
-    use KnobKind::Order;
+    macro_rules! order {
+        ($name:expr, $loop:ident . $field:ident) => {
+            Knob {
+                name: $name,
+                kind: KnobKind::Order,
+                seed: 1.0,
+                get: |c| order_get(&c.$loop.$field),
+                set: |c, x| set_order(&mut c.$loop.$field, &[0, 1], x),
+            }
+        };
+    }
     vec![
-        Knob {
-            name: "velocity.lambda[x,y]",
-            kind: Order,
-            seed: 1.0,
-            get: |c| order_get(&c.velocity.lambda),
-            set: |c, x| set_order(&mut c.velocity.lambda, &[0, 1], x),
-        },
-        Knob {
-            name: "velocity.mu[x,y]",
-            kind: Order,
-            seed: 1.0,
-            get: |c| order_get(&c.velocity.mu),
-            set: |c, x| set_order(&mut c.velocity.mu, &[0, 1], x),
-        },
-        Knob {
-            name: "rate.lambda[p,q]",
-            kind: Order,
-            seed: 1.0,
-            get: |c| order_get(&c.rate.lambda),
-            set: |c, x| set_order(&mut c.rate.lambda, &[0, 1], x),
-        },
-        Knob {
-            name: "rate.mu[p,q]",
-            kind: Order,
-            seed: 1.0,
-            get: |c| order_get(&c.rate.mu),
-            set: |c, x| set_order(&mut c.rate.mu, &[0, 1], x),
-        },
+        order!("velocity.lambda[x,y]", velocity.lambda),
+        order!("velocity.mu[x,y]", velocity.mu),
+        order!("rate.lambda[p,q]", rate.lambda),
+        order!("rate.mu[p,q]", rate.mu),
     ]
 }
 

@@ -200,18 +200,18 @@ fn full_gradient_through_head_and_hard_initial_conditions() {
     }
 }
 
+/// A 16-neuron network on a lightly damped oscillator at 32 points.
+fn small_oscillator() -> (Mlp, Pinn<f64, Oscillator>) {
+    let cfg =
+        MlpConfig { hidden: vec![16], outputs: 1, activation: Activation::Tanh, fourier: 0, horizon_s: 3.0 };
+    let mlp = Mlp::new(cfg).unwrap();
+    let pinn = Pinn::new(mlp.clone(), Head::identity(1), Oscillator { zeta: 0.1, w: 3.0 }, times(32, 3.0));
+    (mlp, pinn)
+}
+
 #[test]
 fn divergence_is_reported_not_raised() {
-    let mlp = Mlp::new(MlpConfig {
-        hidden: vec![16],
-        outputs: 1,
-        activation: Activation::Tanh,
-        fourier: 0,
-        horizon_s: 3.0,
-    })
-    .unwrap();
-    let mut pinn =
-        Pinn::new(mlp.clone(), Head::identity(1), Oscillator { zeta: 0.1, w: 3.0 }, times(32, 3.0));
+    let (mlp, mut pinn) = small_oscillator();
     let sgd = Sgd::new(SgdConfig { lr: 10.0, momentum: 0.99, ..SgdConfig::default() }).unwrap();
     let out = train(
         &mut pinn,
@@ -291,16 +291,7 @@ fn blocks_change_nothing_but_rounding_and_threads_change_nothing_at_all() {
 #[test]
 fn stability_sweep_finds_the_edge() {
     use pinn_core::{log_grid, stability_sweep};
-    let mlp = Mlp::new(MlpConfig {
-        hidden: vec![16],
-        outputs: 1,
-        activation: Activation::Tanh,
-        fourier: 0,
-        horizon_s: 3.0,
-    })
-    .unwrap();
-    let mut pinn =
-        Pinn::new(mlp.clone(), Head::identity(1), Oscillator { zeta: 0.1, w: 3.0 }, times(32, 3.0));
+    let (mlp, mut pinn) = small_oscillator();
     let init: Vec<f64> = mlp.init(2);
     let lrs = log_grid(1e-5, 10.0, 2);
     assert_eq!(lrs.len(), 13);
