@@ -369,7 +369,46 @@ config {cfg_name}, seed {}, git {revision}
             )?;
         }
     }
+    write_figures(&dir, &cfg, &vehicle, &rows)?;
     eprintln!("wrote {} in {:.1} s", dir.display(), t0.elapsed().as_secs_f64());
+    Ok(())
+}
+
+/// Figures 4 (paths), 5 (states of the best PID-type and the best PINN flight) and 6-9 (errors).
+fn write_figures(
+    dir: &Path,
+    cfg: &experiments::config::ExperimentConfig,
+    vehicle: &Vehicle,
+    rows: &[experiments::run::RunRow],
+) -> Result<()> {
+    use experiments::figures::{Series, errors_figure, path_figure, states_figure};
+    let path = experiments::trajectory::Path::new(&cfg.trajectory)?;
+    let model = control_pid::FlatModel::of(vehicle);
+    let flown: Vec<(&experiments::run::RunRow, Series)> = rows
+        .iter()
+        .filter_map(|r| r.record.as_ref().map(|rec| (r, Series { name: r.model.as_str(), record: rec })))
+        .collect();
+    let all: Vec<Series> = flown.iter().map(|f| f.1).collect();
+    let xy_mae =
+        |r: &experiments::run::RunRow| r.metrics.map_or(f64::INFINITY, |m| m.axes[0].mae + m.axes[1].mae);
+    let best = |pinn: bool| {
+        flown
+            .iter()
+            .filter(|f| f.0.model.starts_with("PINN") == pinn)
+            .min_by(|a, b| xy_mae(a.0).total_cmp(&xy_mae(b.0)))
+            .map(|f| f.1)
+    };
+    let pair: Vec<Series> = [best(false), best(true)].into_iter().flatten().collect();
+    for (name, svg) in [
+        ("fig4_path.svg", path_figure(&path, &all)?),
+        ("fig5_states.svg", states_figure(&path, &model, &pair)?),
+        ("fig6_errors.svg", errors_figure(&path, &model, &all)?),
+    ] {
+        write_atomically(&dir.join(name), |f| {
+            use std::io::Write;
+            Ok(f.write_all(svg.as_bytes())?)
+        })?;
+    }
     Ok(())
 }
 

@@ -173,7 +173,16 @@ fn run_writes_tables_config_and_trajectories() {
         assert!(table.contains(model), "{model} missing from:\n{table}");
     }
     let run = std::fs::read_dir(&out).unwrap().next().unwrap().unwrap().path();
-    for f in ["summary.md", "metrics.csv", "metrics.json", "config.toml", "trajectories/pid__pid-tuned.csv"] {
+    for f in [
+        "summary.md",
+        "metrics.csv",
+        "metrics.json",
+        "config.toml",
+        "trajectories/pid__pid-tuned.csv",
+        "fig4_path.svg",
+        "fig5_states.svg",
+        "fig6_errors.svg",
+    ] {
         assert!(run.join(f).is_file(), "{f} missing in {}", run.display());
     }
     let csv = std::fs::read_to_string(run.join("metrics.csv")).unwrap();

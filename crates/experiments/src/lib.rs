@@ -21,6 +21,7 @@
 
 pub mod config;
 pub mod error;
+pub mod figures;
 pub mod flight;
 pub mod optbench;
 pub mod pinn;
