@@ -1,6 +1,8 @@
 //! `cargo xtask`: project tasks. The ablation grid (`ablate`) and its report come with the
 //! experiment issue; the grid logic will live in the experiments crate, not here.
 
+use std::process::ExitCode;
+
 use clap::{Parser, Subcommand};
 
 #[derive(Parser)]
@@ -16,10 +18,13 @@ enum Command {
     Ablate,
 }
 
-fn main() -> anyhow::Result<()> {
+fn main() -> ExitCode {
     match Cli::parse().command {
         Command::Ablate => {
-            anyhow::bail!("`cargo xtask ablate` is not implemented yet: it needs the PINN and the experiment")
+            eprintln!(
+                "error: `cargo xtask ablate` is not implemented yet; `cargo run --release -- run` flies the baselines and the PINN controllers on one config"
+            );
+            ExitCode::FAILURE
         }
     }
 }
