@@ -56,18 +56,6 @@ impl Checks {
         self.check(value.is_finite() && value > 0.0, name, value, "a finite number > 0");
     }
 
-    /// Moves the errors of another collector into this one.
-    pub fn absorb(&mut self, other: Checks) {
-        self.errors.extend(other.errors);
-    }
-
-    /// Moves the errors of a failed validation into this one.
-    pub fn absorb_err(&mut self, e: ControlError) {
-        if let ControlError::InvalidParams(v) = e {
-            self.errors.extend(v);
-        }
-    }
-
     /// `Ok` if nothing was recorded.
     pub fn finish(self) -> Result<(), ControlError> {
         if self.errors.is_empty() { Ok(()) } else { Err(ControlError::InvalidParams(self.errors)) }

@@ -11,11 +11,12 @@
 
 use control_pid::Cascade;
 use experiments::config::ExperimentConfig;
+use experiments::config::RunOptimizer;
 use experiments::flight::{AXES, Flight, Perturbation, fly, fly_with};
 use experiments::pinn::{PinnOptions, Plan, build, plan_errors};
+use experiments::run::{optimizer, schedule};
 use experiments::trajectory::Path;
-use fracgrad::{Adam, AdamConfig, AnyOptimizer, FracConfig, FracGd, FracKind, Sgd, SgdConfig};
-use pinn_core::{Schedule, TrainConfig, train};
+use pinn_core::{TrainConfig, train};
 use quad_dynamics::Vehicle;
 use std::time::Instant;
 
@@ -30,21 +31,14 @@ fn main() {
     let path = Path::new(&ExperimentConfig::star().trajectory).expect("valid star");
     let opts = PinnOptions { points, ..PinnOptions::tuned() };
     let mut pinn = build::<f32>(&vehicle, &path, &opts).expect("valid network");
-    let frac = |kind| {
-        AnyOptimizer::Frac(FracGd::new(FracConfig { lr, ..FracConfig::of_kind(kind) }).expect("valid"))
-    };
-    let opt = match name {
-        "adam" => AnyOptimizer::Adam(Adam::new(AdamConfig { lr, ..AdamConfig::default() }).expect("valid")),
-        "sgd" => AnyOptimizer::Sgd(
-            Sgd::new(SgdConfig { lr, momentum: 0.99, ..SgdConfig::default() }).expect("valid"),
-        ),
-        "rlfgd" => frac(FracKind::RiemannLiouville),
-        "cfgd" => frac(FracKind::Caputo),
-        "glfgd" => frac(FracKind::GrunwaldLetnikov),
-        other => panic!("unknown optimizer `{other}`: expected adam, sgd, rlfgd, cfgd or glfgd"),
-    };
-    let schedule =
-        if name == "adam" { Schedule::Exponential { final_factor: 0.1 } } else { Schedule::Constant };
+    let kind = RunOptimizer::from_name(name).unwrap_or_else(|| {
+        panic!(
+            "unknown optimizer `{name}`: expected one of {}",
+            RunOptimizer::ALL.map(|o| o.name()).join(", ")
+        )
+    });
+    let opt = optimizer(kind, lr);
+    let schedule = schedule(kind);
     let cfg = TrainConfig { epochs, schedule, keep_best: true, ..TrainConfig::default() };
     let params = pinn.mlp().init(seed);
     let t0 = Instant::now();

@@ -51,6 +51,28 @@ pub enum RunOptimizer {
     Glfgd,
 }
 
+impl RunOptimizer {
+    /// Every optimizer.
+    pub const ALL: [RunOptimizer; 5] =
+        [RunOptimizer::Adam, RunOptimizer::Sgd, RunOptimizer::Rlfgd, RunOptimizer::Cfgd, RunOptimizer::Glfgd];
+
+    /// The name used in configs: `adam`, `sgd`, `rlfgd`, `cfgd`, `glfgd`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Adam => "adam",
+            Self::Sgd => "sgd",
+            Self::Rlfgd => "rlfgd",
+            Self::Cfgd => "cfgd",
+            Self::Glfgd => "glfgd",
+        }
+    }
+
+    /// Parses [`RunOptimizer::name`].
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|o| o.name() == name)
+    }
+}
+
 /// The `[run]` section: the baselines, the PINN and its training.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]

@@ -102,76 +102,47 @@ pub fn path_figure(path: &Path, series: &[Series<'_>]) -> Result<String, FigureE
     Ok(svg)
 }
 
-/// Figure 5: the twelve states (position, Euler angles, velocity, body rates) of each flight
-/// against time, with the reference position and flatness attitude.
-pub fn states_figure(path: &Path, model: &FlatModel, series: &[Series<'_>]) -> Result<String, FigureError> {
-    let e = err("the states figure");
-    let names = [
-        "x (m)",
-        "y (m)",
-        "z (m)",
-        "roll (rad)",
-        "pitch (rad)",
-        "yaw (rad)",
-        "vx (m/s)",
-        "vy (m/s)",
-        "vz (m/s)",
-        "p (rad/s)",
-        "q (rad/s)",
-        "r (rad/s)",
-    ];
-    let index = [
-        idx::POS,
-        idx::POS + 1,
-        idx::POS + 2,
-        idx::EULER,
-        idx::EULER + 1,
-        idx::EULER + 2,
-        idx::VEL,
-        idx::VEL + 1,
-        idx::VEL + 2,
-        idx::OMEGA,
-        idx::OMEGA + 1,
-        idx::OMEGA + 2,
-    ];
+/// One panel of a time-series figure: a title, an optional reference line (black) and one line
+/// per flight, in the order of the legend.
+struct Panel {
+    title: String,
+    reference: Vec<(f64, f64)>,
+    lines: Vec<Vec<(f64, f64)>>,
+}
+
+/// Draws panels in a `rows x cols` grid over `[0, t_end]`, with the legend in the first one.
+fn time_panels(
+    figure: &'static str,
+    size: (u32, u32),
+    grid: (usize, usize),
+    t_end: f64,
+    y_label_px: u32,
+    names: &[&str],
+    panels: Vec<Panel>,
+) -> Result<String, FigureError> {
+    let e = err(figure);
     let mut svg = String::new();
     {
-        let root = SVGBackend::with_string(&mut svg, (1600, 1100)).into_drawing_area();
+        let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
         root.fill(&WHITE).map_err(&e)?;
-        let t_end = path.duration();
-        for (k, panel) in root.split_evenly((4, 3)).iter().enumerate() {
-            let col = index[k];
-            let reference: Vec<(f64, f64)> = if k < 6 {
-                (0..=(t_end * 20.0) as usize)
-                    .map(|j| j as f64 * 0.05)
-                    .map(|t| (t, desired_at(model, path, t)[k]))
-                    .collect()
-            } else {
-                Vec::new()
-            };
-            let y = range(
-                series
-                    .iter()
-                    .flat_map(|s| s.record.samples.iter().map(move |p| p.state[col]))
-                    .chain(reference.iter().map(|p| p.1)),
-            );
-            let mut chart = ChartBuilder::on(panel)
-                .caption(names[k], ("sans-serif", 16))
+        for (k, (area, panel)) in root.split_evenly(grid).iter().zip(panels).enumerate() {
+            let y = range(panel.lines.iter().flatten().chain(&panel.reference).map(|p| p.1));
+            let mut chart = ChartBuilder::on(area)
+                .caption(panel.title, ("sans-serif", 16))
                 .margin(8)
                 .x_label_area_size(28)
-                .y_label_area_size(55)
+                .y_label_area_size(y_label_px)
                 .build_cartesian_2d(0f64..t_end, y)
                 .map_err(&e)?;
             chart.configure_mesh().x_desc("t (s)").draw().map_err(&e)?;
-            if !reference.is_empty() {
-                chart.draw_series(LineSeries::new(reference, BLACK.stroke_width(1))).map_err(&e)?;
+            if !panel.reference.is_empty() {
+                chart.draw_series(LineSeries::new(panel.reference, BLACK.stroke_width(1))).map_err(&e)?;
             }
-            for (i, s) in series.iter().enumerate() {
+            for (i, (line, name)) in panel.lines.into_iter().zip(names).enumerate() {
                 let c = PALETTE[i % PALETTE.len()];
-                let pts = s.record.samples.iter().map(|p| (p.t, p.state[col]));
-                let drawn = chart.draw_series(LineSeries::new(pts, c.stroke_width(1))).map_err(&e)?;
+                let drawn = chart.draw_series(LineSeries::new(line, c.stroke_width(1))).map_err(&e)?;
                 if k == 0 {
-                    drawn.label(s.name).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c));
+                    drawn.label(*name).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c));
                 }
             }
             if k == 0 {
@@ -188,59 +159,79 @@ pub fn states_figure(path: &Path, model: &FlatModel, series: &[Series<'_>]) -> R
     Ok(svg)
 }
 
+/// Figure 5: the twelve states (position, Euler angles, velocity, body rates) of each flight
+/// against time, with the reference position and flatness attitude.
+pub fn states_figure(path: &Path, model: &FlatModel, series: &[Series<'_>]) -> Result<String, FigureError> {
+    const NAMES: [&str; 12] = [
+        "x (m)",
+        "y (m)",
+        "z (m)",
+        "roll (rad)",
+        "pitch (rad)",
+        "yaw (rad)",
+        "vx (m/s)",
+        "vy (m/s)",
+        "vz (m/s)",
+        "p (rad/s)",
+        "q (rad/s)",
+        "r (rad/s)",
+    ];
+    let (p, e, v, w) = (idx::POS, idx::EULER, idx::VEL, idx::OMEGA);
+    let index = [p, p + 1, p + 2, e, e + 1, e + 2, v, v + 1, v + 2, w, w + 1, w + 2];
+    let t_end = path.duration();
+    // The reference (position and flatness attitude) at 20 Hz, computed once for the six panels.
+    let reference: Vec<(f64, [f64; 6])> = (0..=(t_end * 20.0) as usize)
+        .map(|j| j as f64 * 0.05)
+        .map(|t| (t, desired_at(model, path, t)))
+        .collect();
+    let panels = (0..12)
+        .map(|k| Panel {
+            title: NAMES[k].into(),
+            reference: if k < 6 { reference.iter().map(|(t, d)| (*t, d[k])).collect() } else { Vec::new() },
+            lines: series
+                .iter()
+                .map(|s| s.record.samples.iter().map(|x| (x.t, x.state[index[k]])).collect())
+                .collect(),
+        })
+        .collect();
+    let names: Vec<&str> = series.iter().map(|s| s.name).collect();
+    time_panels("the states figure", (1600, 1100), (4, 3), t_end, 55, &names, panels)
+}
+
 /// Figures 6-9: the error (desired minus flown) of every flight on each of the six axes.
 pub fn errors_figure(path: &Path, model: &FlatModel, series: &[Series<'_>]) -> Result<String, FigureError> {
-    let e = err("the errors figure");
     let index = [idx::POS, idx::POS + 1, idx::POS + 2, idx::EULER, idx::EULER + 1, idx::EULER + 2];
-    let errors: Vec<Vec<[f64; 6]>> = series
+    // The flights share their tick times: the desired values are computed once per time.
+    let mut desired: Vec<(f64, [f64; 6])> = Vec::new();
+    let errors: Vec<Vec<(f64, [f64; 6])>> = series
         .iter()
         .map(|s| {
             s.record
                 .samples
                 .iter()
-                .map(|p| {
-                    let d = desired_at(model, path, p.t);
-                    std::array::from_fn(|a| {
-                        let v = d[a] - p.state[index[a]];
+                .enumerate()
+                .map(|(j, x)| {
+                    if desired.get(j).is_none_or(|d| d.0 != x.t) {
+                        desired.truncate(j);
+                        desired.push((x.t, desired_at(model, path, x.t)));
+                    }
+                    let d = desired[j].1;
+                    let err = std::array::from_fn(|a| {
+                        let v = d[a] - x.state[index[a]];
                         if a >= 3 { wrap_angle(v) } else { v }
-                    })
+                    });
+                    (x.t, err)
                 })
                 .collect()
         })
         .collect();
-    let mut svg = String::new();
-    {
-        let root = SVGBackend::with_string(&mut svg, (1600, 800)).into_drawing_area();
-        root.fill(&WHITE).map_err(&e)?;
-        for (a, panel) in root.split_evenly((2, 3)).iter().enumerate() {
-            let y = range(errors.iter().flat_map(|es| es.iter().map(move |v| v[a])));
-            let unit = if a < 3 { "m" } else { "rad" };
-            let mut chart = ChartBuilder::on(panel)
-                .caption(format!("error in {} ({unit})", AXES[a]), ("sans-serif", 16))
-                .margin(8)
-                .x_label_area_size(28)
-                .y_label_area_size(60)
-                .build_cartesian_2d(0f64..path.duration(), y)
-                .map_err(&e)?;
-            chart.configure_mesh().x_desc("t (s)").draw().map_err(&e)?;
-            for (i, (s, es)) in series.iter().zip(&errors).enumerate() {
-                let c = PALETTE[i % PALETTE.len()];
-                let pts = s.record.samples.iter().zip(es).map(|(p, v)| (p.t, v[a]));
-                let drawn = chart.draw_series(LineSeries::new(pts, c.stroke_width(1))).map_err(&e)?;
-                if a == 0 {
-                    drawn.label(s.name).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c));
-                }
-            }
-            if a == 0 {
-                chart
-                    .configure_series_labels()
-                    .background_style(WHITE.mix(0.8))
-                    .border_style(BLACK)
-                    .draw()
-                    .map_err(&e)?;
-            }
-        }
-        root.present().map_err(&e)?;
-    }
-    Ok(svg)
+    let panels = (0..6)
+        .map(|a| Panel {
+            title: format!("error in {} ({})", AXES[a], if a < 3 { "m" } else { "rad" }),
+            reference: Vec::new(),
+            lines: errors.iter().map(|es| es.iter().map(|(t, v)| (*t, v[a])).collect()).collect(),
+        })
+        .collect();
+    let names: Vec<&str> = series.iter().map(|s| s.name).collect();
+    time_panels("the errors figure", (1600, 800), (2, 3), path.duration(), 60, &names, panels)
 }

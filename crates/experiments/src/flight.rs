@@ -73,7 +73,7 @@ impl Metrics {
         m
     }
 
-    /// The largest position error norm is not per axis; this is the largest per-axis position error.
+    /// The largest absolute error of x, y or z over the flight, m.
     pub fn max_position_axis_error(&self) -> f64 {
         self.axes[..3].iter().map(|a| a.max).fold(0.0, f64::max)
     }

@@ -111,7 +111,9 @@ fn controller(vehicle: &Vehicle, name: &str, text: &str, dt: f64) -> Result<Casc
     Cascade::from_toml(text, vehicle, dt).map_err(|source| RunError::Controller { name: name.into(), source })
 }
 
-fn optimizer(kind: RunOptimizer, lr: f64) -> AnyOptimizer {
+/// The optimizer of a run at `lr`: Adam with PyTorch's defaults, SGD with the paper's momentum
+/// 0.99, the fractional ones with the spec's defaults (order 1.5, momentum 0.99).
+pub fn optimizer(kind: RunOptimizer, lr: f64) -> AnyOptimizer {
     let frac = |k| {
         AnyOptimizer::Frac(
             FracGd::new(FracConfig { lr, ..FracConfig::of_kind(k) }).expect("spec defaults are valid"),
@@ -128,6 +130,12 @@ fn optimizer(kind: RunOptimizer, lr: f64) -> AnyOptimizer {
         RunOptimizer::Cfgd => frac(FracKind::Caputo),
         RunOptimizer::Glfgd => frac(FracKind::GrunwaldLetnikov),
     }
+}
+
+/// The learning-rate schedule of a run: Adam decays exponentially to a tenth of its rate; the
+/// others keep the (swept) rate.
+pub fn schedule(kind: RunOptimizer) -> Schedule {
+    if kind == RunOptimizer::Adam { Schedule::Exponential { final_factor: 0.1 } } else { Schedule::Constant }
 }
 
 /// A validated run: the trajectory, the named baseline cascades and the PINN's cascade.
@@ -226,17 +234,17 @@ pub fn run(
     }
     let popts = PinnOptions { points: r.points, hidden: r.hidden.clone(), ..PinnOptions::tuned() };
     for &kind in &r.optimizers {
-        let label = format!("{kind:?}").to_lowercase();
+        let label = kind.name();
         let mut pinn = build::<f32>(vehicle, &path, &popts)?;
         let init = pinn.mlp().init::<f32>(r.seed);
         let t0 = Instant::now();
-        let (lr, schedule) = if kind == RunOptimizer::Adam {
-            (Some(r.adam_lr), Schedule::Exponential { final_factor: 0.1 })
+        let schedule = schedule(kind);
+        let lr = if kind == RunOptimizer::Adam {
+            Some(r.adam_lr)
         } else {
             progress(RunProgress::Phase(format!("stability sweep for {label}")));
             let lrs = log_grid(r.sweep_lr[0], r.sweep_lr[1], r.sweep_per_decade);
-            let sweep = stability_sweep(&mut pinn, |lr| optimizer(kind, lr), &init, &lrs, r.sweep_epochs);
-            (sweep.largest_stable, Schedule::Constant)
+            stability_sweep(&mut pinn, |lr| optimizer(kind, lr), &init, &lrs, r.sweep_epochs).largest_stable
         };
         let Some(lr) = lr else {
             rows.push(RunRow {

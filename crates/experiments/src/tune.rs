@@ -21,7 +21,7 @@
 use control_pid::{Cascade, RawCascade};
 use quad_dynamics::{SimOptions, Vehicle};
 
-use crate::flight::{Flight, Perturbation, fly};
+use crate::flight::{Flight, Perturbation, fly, is_clean};
 use crate::trajectory::Path;
 
 /// What a knob moves.
@@ -138,8 +138,9 @@ pub fn cost(f: &Flight) -> f64 {
     0.5 * (a[0].mae + a[1].mae) + a[2].mae + 0.5 * (a[3].mae + a[4].mae) + a[5].mae
 }
 
+/// Clean for the tuning: no clipping, every position error below 0.5 m, finite errors.
 fn clean(f: &Flight) -> bool {
-    f.clipped_ticks == 0 && f.metrics.max_position_axis_error() < 0.5 && cost(f).is_finite()
+    is_clean(f, 0.5)
 }
 
 /// Flies a candidate nominally and perturbed; `None` if it is invalid or does not fly cleanly.
