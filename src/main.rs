@@ -313,7 +313,12 @@ fn run_main(args: RunArgs) -> Result<()> {
     let mut phase = String::new();
     let rows = run(&cfg, &vehicle, &read, &mut |p| match p {
         RunProgress::Phase(s) => {
-            bar.println(&s);
+            // Without a terminal the bar is hidden and so are its lines: log them plainly.
+            if bar.is_hidden() {
+                eprintln!("{s}")
+            } else {
+                bar.println(&s)
+            }
             bar.set_position(0);
             phase = s;
             bar.set_message(phase.clone());

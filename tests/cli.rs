@@ -169,7 +169,7 @@ fn run_writes_tables_config_and_trajectories() {
     let o = quadpinn(&["run", cfg.to_str().unwrap(), "--out-dir", out.to_str().unwrap()]);
     assert!(o.status.success(), "{}", stderr(&o));
     let table = String::from_utf8_lossy(&o.stdout);
-    for model in ["PID (pid-tuned)", "PID+FF (pidff-tuned)", "PINN (adam)", "PINN (glfgd)"] {
+    for model in ["PID (pid-tuned)", "PID+FF (pidff-tuned)", "PINN (Adam)", "PINN (GLFGD)"] {
         assert!(table.contains(model), "{model} missing from:\n{table}");
     }
     let run = std::fs::read_dir(&out).unwrap().next().unwrap().unwrap().path();

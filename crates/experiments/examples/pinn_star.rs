@@ -37,7 +37,7 @@ fn main() {
             RunOptimizer::ALL.map(|o| o.name()).join(", ")
         )
     });
-    let opt = optimizer(kind, lr);
+    let opt = optimizer(kind, lr, 1.5).unwrap_or_else(|e| panic!("{e}"));
     let schedule = schedule(kind);
     let cfg = TrainConfig { epochs, schedule, keep_best: true, ..TrainConfig::default() };
     let params = pinn.mlp().init(seed);

@@ -36,7 +36,7 @@ pub struct ExperimentConfig {
 }
 
 /// Which optimizer trains a PINN in `quadpinn run`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum RunOptimizer {
     /// Adam from `adam_lr` decaying exponentially to a tenth of it.
@@ -52,6 +52,17 @@ pub enum RunOptimizer {
 }
 
 impl RunOptimizer {
+    /// The name in tables: `SGD`, `Adam`, `RLFGD`, `CFGD`, `GLFGD`.
+    pub fn label(self) -> &'static str {
+        match self {
+            Self::Adam => "Adam",
+            Self::Sgd => "SGD",
+            Self::Rlfgd => "RLFGD",
+            Self::Cfgd => "CFGD",
+            Self::Glfgd => "GLFGD",
+        }
+    }
+
     /// Every optimizer.
     pub const ALL: [RunOptimizer; 5] =
         [RunOptimizer::Adam, RunOptimizer::Sgd, RunOptimizer::Rlfgd, RunOptimizer::Cfgd, RunOptimizer::Glfgd];
@@ -94,6 +105,8 @@ pub struct RunConfig {
     pub hidden: Vec<usize>,
     /// Adam's initial learning rate.
     pub adam_lr: f64,
+    /// The order alpha of the fractional optimizers, in (0, 2).
+    pub frac_order: f64,
     /// The log grid of the stability sweep for the other optimizers: `[lo, hi]` and points per decade.
     pub sweep_lr: [f64; 2],
     /// Points per decade of the sweep.
@@ -113,6 +126,7 @@ impl Default for RunConfig {
             points: 256,
             hidden: vec![128; 6],
             adam_lr: 1e-3,
+            frac_order: 1.5,
             sweep_lr: [1e-7, 1e-3],
             sweep_per_decade: 2,
             sweep_epochs: 200,

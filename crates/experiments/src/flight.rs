@@ -7,7 +7,7 @@ use quad_dynamics::state::{block, idx};
 use quad_dynamics::{
     DynamicsError, MotorModel, Quadcopter, Rk4, SimOptions, Trajectory, Vehicle, Wind, simulate,
 };
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::trajectory::Path;
 
@@ -36,7 +36,7 @@ impl Perturbation {
 }
 
 /// Mean absolute error, mean squared error and integral squared error of one axis.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
 pub struct AxisErrors {
     /// `mean |e|`.
     pub mae: f64,
@@ -49,7 +49,7 @@ pub struct AxisErrors {
 }
 
 /// Errors of x, y, z, roll, pitch, yaw.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
 pub struct Metrics {
     /// Per axis: x, y, z (m), roll, pitch, yaw (rad).
     pub axes: [AxisErrors; 6],

@@ -23,10 +23,14 @@ pub mod config;
 pub mod error;
 pub mod figures;
 pub mod flight;
+pub mod grid;
 pub mod optbench;
+pub mod paper;
 pub mod pinn;
 pub mod replay;
+pub mod report;
 pub mod run;
+pub mod store;
 pub mod trajectory;
 pub mod tune;
 

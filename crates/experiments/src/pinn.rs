@@ -123,7 +123,7 @@ pub fn build<F: Scalar>(
 
 /// The plan's errors on a fine grid: position MAE and max (m) against the reference, roll/pitch
 /// MAE (rad) against the flatness attitude.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct PlanErrors {
     /// Mean absolute position error over x, y, z, m.
     pub position_mae: f64,

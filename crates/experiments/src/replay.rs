@@ -97,3 +97,31 @@ pub fn write_trajectory_csv<W: Write>(out: W, traj: &Trajectory) -> Result<(), E
     w.flush()?;
     Ok(())
 }
+
+/// Reads a trajectory written by [`write_trajectory_csv`] back: the twelve state columns are
+/// restored exactly; rotor states, commands and integrator counters (not in the file) are zero.
+pub fn read_trajectory_csv(text: &str, file: &str) -> Result<Trajectory, ExperimentError> {
+    let err = |line: u64, message: String| ExperimentError::Csv { file: file.to_string(), line, message };
+    let mut reader = csv::Reader::from_reader(text.as_bytes());
+    let headers = reader.headers().map_err(|e| err(1, format!("cannot read the header: {e}")))?;
+    if headers.iter().ne(TRAJECTORY_COLUMNS) {
+        return Err(err(1, format!("the header must be {}", TRAJECTORY_COLUMNS.join(","))));
+    }
+    let mut samples = Vec::new();
+    for record in reader.records() {
+        let record = record.map_err(|e| err(e.position().map_or(0, |p| p.line()), e.to_string()))?;
+        let line = record.position().map_or(0, |p| p.line());
+        let mut v = [0.0; 13];
+        for (c, cell) in record.iter().enumerate() {
+            v[c] = cell.parse().map_err(|_| {
+                err(line, format!("column `{}`: `{cell}` is not a number", TRAJECTORY_COLUMNS[c]))
+            })?;
+        }
+        let mut state = quad_dynamics::StateVector::zeros();
+        for (k, &i) in STATE_COLUMNS.iter().enumerate() {
+            state[i] = v[k + 1];
+        }
+        samples.push(quad_dynamics::Sample { t: v[0], state, command: [0.0; 4], rotor_speeds: [0.0; 4] });
+    }
+    Ok(Trajectory { samples, stats: Default::default() })
+}

@@ -5,13 +5,13 @@ use std::time::Instant;
 
 use control_pid::{Cascade, ControlError};
 use fracgrad::{Adam, AdamConfig, AnyOptimizer, FracConfig, FracGd, FracKind, Sgd, SgdConfig};
-use pinn_core::{Schedule, TrainConfig, TrainStop, log_grid, stability_sweep, train};
-use quad_dynamics::{Trajectory, Vehicle};
-use serde::Serialize;
+use pinn_core::{Schedule, Sweep, TrainConfig, TrainStop, log_grid, stability_sweep, train};
+use quad_dynamics::{SimOptions, Trajectory, Vehicle};
+use serde::{Deserialize, Serialize};
 
-use crate::config::{ExperimentConfig, RunOptimizer};
+use crate::config::{ExperimentConfig, RunConfig, RunOptimizer};
 use crate::flight::{AXES, Metrics, Perturbation, fly, fly_with};
-use crate::pinn::{PinnOptions, Plan, build, plan_errors};
+use crate::pinn::{PinnOptions, Plan, PlanErrors, build, plan_errors};
 use crate::trajectory::{Path, TrajectoryError};
 
 /// The controller files bundled with the program, by name.
@@ -62,6 +62,9 @@ pub enum RunError {
     /// A baseline flight failed.
     #[error(transparent)]
     Dynamics(#[from] quad_dynamics::DynamicsError),
+    /// An optimizer's settings are out of range.
+    #[error(transparent)]
+    Optimizer(#[from] fracgrad::FracError),
 }
 
 /// The text of a controller by bundled name, or read from a path (the caller does the IO).
@@ -69,26 +72,71 @@ pub fn bundled_controller(name: &str) -> Option<&'static str> {
     BUNDLED_CONTROLLERS.iter().find(|b| b.0 == name).map(|b| b.1)
 }
 
+/// How a row ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Outcome {
+    /// Trained (PINN rows) and flown to the end.
+    Ok,
+    /// Training diverged (see the status for the epoch and the reason); nothing was flown.
+    Diverged,
+    /// The stability sweep found no stable learning rate; nothing was trained.
+    NoStableRate,
+    /// The flight stopped (a non-finite state).
+    FlightFailed,
+}
+
+/// Wall times of a row, s. The only fields of a row that differ between two runs of the same
+/// config.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Timing {
+    /// Training (and, in `quadpinn run`, its stability sweep).
+    pub train_s: f64,
+    /// The flight.
+    pub flight_s: f64,
+}
+
 /// One row of the tables.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct RunRow {
-    /// `PID (pid-tuned)`, `PINN (adam)`, ...
+    /// `PID (pid-tuned)`, `PINN (Adam)`, ...
     pub model: String,
+    /// How it ended.
+    pub outcome: Outcome,
     /// `ok`, or what went wrong (`diverged at epoch 2 (...)`).
     pub status: String,
     /// Learning rate used (PINN rows).
     pub lr: Option<f64>,
-    /// Flight metrics (absent when the run diverged).
+    /// Epochs trained (PINN rows).
+    pub epochs_run: usize,
+    /// The lowest training loss and its epoch (PINN rows).
+    pub best_loss: Option<(f64, usize)>,
+    /// Flight metrics (absent when nothing was flown).
     pub metrics: Option<Metrics>,
-    /// Plan errors against the reference (PINN rows): position MAE m, max m, roll/pitch MAE rad.
-    pub plan: Option<[f64; 3]>,
-    /// Wall time of training (and its sweep), s.
-    pub train_s: f64,
-    /// Wall time of the flight, s.
-    pub flight_s: f64,
+    /// Plan errors against the reference (PINN rows).
+    pub plan: Option<PlanErrors>,
+    /// Wall times.
+    pub timing: Timing,
     /// The flown trajectory.
     #[serde(skip)]
     pub record: Option<Trajectory>,
+}
+
+impl RunRow {
+    fn unflown(model: String, outcome: Outcome, status: String, lr: Option<f64>, train_s: f64) -> Self {
+        Self {
+            model,
+            outcome,
+            status,
+            lr,
+            epochs_run: 0,
+            best_loss: None,
+            metrics: None,
+            plan: None,
+            timing: Timing { train_s, flight_s: 0.0 },
+            record: None,
+        }
+    }
 }
 
 /// What a run reports as it goes.
@@ -112,20 +160,16 @@ fn controller(vehicle: &Vehicle, name: &str, text: &str, dt: f64) -> Result<Casc
 }
 
 /// The optimizer of a run at `lr`: Adam with PyTorch's defaults, SGD with the paper's momentum
-/// 0.99, the fractional ones with the spec's defaults (order 1.5, momentum 0.99).
-pub fn optimizer(kind: RunOptimizer, lr: f64) -> AnyOptimizer {
+/// 0.99, the fractional ones with the spec's defaults (momentum 0.99) at order `frac_order`.
+pub fn optimizer(kind: RunOptimizer, lr: f64, frac_order: f64) -> Result<AnyOptimizer, fracgrad::FracError> {
     let frac = |k| {
-        AnyOptimizer::Frac(
-            FracGd::new(FracConfig { lr, ..FracConfig::of_kind(k) }).expect("spec defaults are valid"),
-        )
+        Ok(AnyOptimizer::Frac(FracGd::new(FracConfig { lr, alpha: frac_order, ..FracConfig::of_kind(k) })?))
     };
     match kind {
-        RunOptimizer::Adam => {
-            AnyOptimizer::Adam(Adam::new(AdamConfig { lr, ..AdamConfig::default() }).expect("valid"))
+        RunOptimizer::Adam => Ok(AnyOptimizer::Adam(Adam::new(AdamConfig { lr, ..AdamConfig::default() })?)),
+        RunOptimizer::Sgd => {
+            Ok(AnyOptimizer::Sgd(Sgd::new(SgdConfig { lr, momentum: 0.99, ..SgdConfig::default() })?))
         }
-        RunOptimizer::Sgd => AnyOptimizer::Sgd(
-            Sgd::new(SgdConfig { lr, momentum: 0.99, ..SgdConfig::default() }).expect("valid"),
-        ),
         RunOptimizer::Rlfgd => frac(FracKind::RiemannLiouville),
         RunOptimizer::Cfgd => frac(FracKind::Caputo),
         RunOptimizer::Glfgd => frac(FracKind::GrunwaldLetnikov),
@@ -170,15 +214,17 @@ pub fn prepare(
     if !(r.adam_lr.is_finite() && r.adam_lr > 0.0) {
         return bad("adam_lr", r.adam_lr.to_string(), "a finite learning rate > 0");
     }
+    if !(r.frac_order > 0.0 && r.frac_order < 2.0) {
+        return bad("frac_order", r.frac_order.to_string(), "an order alpha in (0, 2)");
+    }
     if !(r.sweep_lr[0] > 0.0 && r.sweep_lr[0] < r.sweep_lr[1] && r.sweep_lr[1].is_finite()) {
         return bad("sweep_lr", format!("{:?}", r.sweep_lr), "[lo, hi] with 0 < lo < hi");
     }
-    if r.sweep_per_decade == 0 || r.sweep_epochs == 0 {
-        return bad(
-            "sweep_per_decade",
-            r.sweep_per_decade.to_string(),
-            "at least 1 (and sweep_epochs at least 1)",
-        );
+    if r.sweep_per_decade == 0 {
+        return bad("sweep_per_decade", "0".into(), "at least 1");
+    }
+    if r.sweep_epochs == 0 {
+        return bad("sweep_epochs", "0".into(), "at least 1");
     }
     let path = Path::new(&cfg.trajectory)?;
     let dt = 1.0 / cfg.sim.tick_hz;
@@ -198,6 +244,174 @@ pub fn prepare(
     Ok(Prepared { path, baselines, pinn_cascade })
 }
 
+/// How one PINN is trained.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Training {
+    /// The optimizer.
+    pub optimizer: RunOptimizer,
+    /// Its (initial) learning rate.
+    pub lr: f64,
+    /// The order of the fractional optimizers.
+    pub frac_order: f64,
+    /// The learning-rate schedule.
+    pub schedule: Schedule,
+    /// Keep the lowest-loss weights.
+    pub keep_best: bool,
+    /// Epochs.
+    pub epochs: usize,
+    /// Seed of the network's initialisation.
+    pub seed: u64,
+}
+
+/// The stability sweep's settings (the `sweep_*` fields of `[run]`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SweepSettings {
+    /// Learning rates tried.
+    pub lrs: Vec<f64>,
+    /// Epochs of each short run.
+    pub epochs: usize,
+}
+
+impl SweepSettings {
+    /// The sweep of a `[run]` section.
+    pub fn of(r: &RunConfig) -> Self {
+        Self { lrs: log_grid(r.sweep_lr[0], r.sweep_lr[1], r.sweep_per_decade), epochs: r.sweep_epochs }
+    }
+}
+
+/// The flight of a trajectory by the baselines and the PINN controller: everything the rows of
+/// `quadpinn run` and of the ablation grid are made of.
+#[derive(Debug, Clone, Copy)]
+pub struct Bench<'a> {
+    /// The vehicle (plant and PINN model).
+    pub vehicle: &'a Vehicle,
+    /// The reference.
+    pub path: &'a Path,
+    /// Simulation options.
+    pub sim: &'a SimOptions,
+    /// The cascade the PINN controller closes.
+    pub pinn_cascade: &'a Cascade,
+}
+
+impl Bench<'_> {
+    /// Flies a baseline cascade; the model name says PID, FOPID or PID+FF.
+    pub fn baseline(&self, name: &str, cascade: &Cascade) -> Result<RunRow, RunError> {
+        let t0 = Instant::now();
+        let f = fly(cascade, self.vehicle, self.path, self.sim, Perturbation::default())?;
+        Ok(RunRow {
+            model: format!("{} ({name})", baseline_kind(name, cascade)),
+            outcome: Outcome::Ok,
+            status: "ok".into(),
+            lr: None,
+            epochs_run: 0,
+            best_loss: None,
+            metrics: Some(f.metrics),
+            plan: None,
+            timing: Timing { train_s: 0.0, flight_s: t0.elapsed().as_secs_f64() },
+            record: Some(f.record),
+        })
+    }
+
+    /// The stability sweep of the optimizer `kind` for the PINN of `opts`, from the initialisation of
+    /// `seed`.
+    pub fn sweep(
+        &self,
+        opts: &PinnOptions,
+        kind: RunOptimizer,
+        frac_order: f64,
+        seed: u64,
+        settings: &SweepSettings,
+    ) -> Result<Sweep, RunError> {
+        let mut pinn = build::<f32>(self.vehicle, self.path, opts)?;
+        let init = pinn.mlp().init::<f32>(seed);
+        let make = |lr| optimizer(kind, lr, frac_order);
+        // Every rate of the grid is validated before the sweep starts.
+        for &lr in &settings.lrs {
+            make(lr)?;
+        }
+        Ok(stability_sweep(&mut pinn, |lr| make(lr).expect("checked"), &init, &settings.lrs, settings.epochs))
+    }
+
+    /// Trains the PINN of `opts` as `training` says and flies it as a controller. A diverged
+    /// training or a failed flight is a row with its outcome, not an error.
+    pub fn pinn(
+        &self,
+        opts: &PinnOptions,
+        training: &Training,
+        progress: &mut dyn FnMut(usize, f64),
+    ) -> Result<RunRow, RunError> {
+        let model = format!("PINN ({})", training.optimizer.label());
+        let t0 = Instant::now();
+        let mut pinn = build::<f32>(self.vehicle, self.path, opts)?;
+        let init = pinn.mlp().init::<f32>(training.seed);
+        let opt = optimizer(training.optimizer, training.lr, training.frac_order)?;
+        let cfg = TrainConfig {
+            epochs: training.epochs,
+            schedule: training.schedule,
+            keep_best: training.keep_best,
+            ..TrainConfig::default()
+        };
+        let out = train(&mut pinn, &opt, init, &cfg, |e, t| progress(e + 1, t.total));
+        let train_s = t0.elapsed().as_secs_f64();
+        let lr = Some(training.lr);
+        if let TrainStop::Diverged { epoch, .. } = &out.stop {
+            // Recorded as diverged: no plan is flown from a run that diverged.
+            let mut row = RunRow::unflown(model, Outcome::Diverged, out.stop.to_string(), lr, train_s);
+            row.epochs_run = *epoch;
+            row.best_loss = out.best.0.is_finite().then_some(out.best);
+            return Ok(row);
+        }
+        let plan_err = plan_errors(&pinn, &out.params, self.vehicle, self.path, 1.0 / self.sim.tick_hz);
+        let t1 = Instant::now();
+        let plan = Plan::sample(&pinn, &out.params, self.vehicle, self.path, self.sim.tick_hz);
+        let flight =
+            fly_with(self.pinn_cascade, self.vehicle, self.path, self.sim, Perturbation::default(), |t| {
+                plan.guide(t)
+            });
+        let (outcome, status, metrics, record) = match flight {
+            Ok(f) => (Outcome::Ok, "ok".to_string(), Some(f.metrics), Some(f.record)),
+            Err(e) => (Outcome::FlightFailed, format!("the flight stopped: {e}"), None, None),
+        };
+        Ok(RunRow {
+            model,
+            outcome,
+            status,
+            lr,
+            epochs_run: out.history.len(),
+            best_loss: Some(out.best),
+            metrics,
+            plan: Some(plan_err),
+            timing: Timing { train_s, flight_s: t1.elapsed().as_secs_f64() },
+            record,
+        })
+    }
+}
+
+/// `PID+FF` for a cascade with feedforward, `FOPID` for a file named fopid*, else `PID`.
+fn baseline_kind(name: &str, cascade: &Cascade) -> &'static str {
+    if cascade.feedforward() {
+        "PID+FF"
+    } else if name.contains("fopid") {
+        "FOPID"
+    } else {
+        "PID"
+    }
+}
+
+/// A row for an optimizer whose sweep found no stable rate.
+pub fn no_stable_rate(optimizer: RunOptimizer, r: &RunConfig, train_s: f64) -> RunRow {
+    RunRow::unflown(
+        format!("PINN ({})", optimizer.label()),
+        Outcome::NoStableRate,
+        format!(
+            "no stable learning rate in [{:e}, {:e}] over {} epochs",
+            r.sweep_lr[0], r.sweep_lr[1], r.sweep_epochs
+        ),
+        None,
+        train_s,
+    )
+}
+
 /// Runs everything (see the module docs). A diverged PINN is a row with its status, never an error.
 pub fn run(
     cfg: &ExperimentConfig,
@@ -206,103 +420,44 @@ pub fn run(
     progress: &mut dyn FnMut(RunProgress),
 ) -> Result<Vec<RunRow>, RunError> {
     let Prepared { path, baselines, pinn_cascade } = prepare(cfg, vehicle, read)?;
-    let opts = cfg.sim.options();
-    opts.validate()?;
+    let sim = cfg.sim.options();
+    sim.validate()?;
+    let bench = Bench { vehicle, path: &path, sim: &sim, pinn_cascade: &pinn_cascade };
     let r = &cfg.run;
     let mut rows = Vec::new();
     for (name, cascade) in &baselines {
         progress(RunProgress::Phase(format!("flying {name}")));
-        let t0 = Instant::now();
-        let f = fly(cascade, vehicle, &path, &opts, Perturbation::default())?;
-        let kind = if cascade.feedforward() {
-            "PID+FF"
-        } else if name.contains("fopid") {
-            "FOPID"
-        } else {
-            "PID"
-        };
-        rows.push(RunRow {
-            model: format!("{kind} ({name})"),
-            status: "ok".into(),
-            lr: None,
-            metrics: Some(f.metrics),
-            plan: None,
-            train_s: 0.0,
-            flight_s: t0.elapsed().as_secs_f64(),
-            record: Some(f.record),
-        });
+        rows.push(bench.baseline(name, cascade)?);
     }
     let popts = PinnOptions { points: r.points, hidden: r.hidden.clone(), ..PinnOptions::tuned() };
     for &kind in &r.optimizers {
-        let label = kind.name();
-        let mut pinn = build::<f32>(vehicle, &path, &popts)?;
-        let init = pinn.mlp().init::<f32>(r.seed);
         let t0 = Instant::now();
-        let schedule = schedule(kind);
         let lr = if kind == RunOptimizer::Adam {
             Some(r.adam_lr)
         } else {
-            progress(RunProgress::Phase(format!("stability sweep for {label}")));
-            let lrs = log_grid(r.sweep_lr[0], r.sweep_lr[1], r.sweep_per_decade);
-            stability_sweep(&mut pinn, |lr| optimizer(kind, lr), &init, &lrs, r.sweep_epochs).largest_stable
+            progress(RunProgress::Phase(format!("stability sweep for {}", kind.label())));
+            bench.sweep(&popts, kind, r.frac_order, r.seed, &SweepSettings::of(r))?.largest_stable
         };
+        let sweep_s = t0.elapsed().as_secs_f64();
         let Some(lr) = lr else {
-            rows.push(RunRow {
-                model: format!("PINN ({label})"),
-                status: format!(
-                    "no stable learning rate in [{:e}, {:e}] over {} epochs",
-                    r.sweep_lr[0], r.sweep_lr[1], r.sweep_epochs
-                ),
-                lr: None,
-                metrics: None,
-                plan: None,
-                train_s: t0.elapsed().as_secs_f64(),
-                flight_s: 0.0,
-                record: None,
-            });
+            rows.push(no_stable_rate(kind, r, sweep_s));
             continue;
         };
-        progress(RunProgress::Phase(format!("training the PINN with {label} at lr {lr:e}")));
-        let tcfg = TrainConfig { epochs: r.epochs, schedule, keep_best: true, ..TrainConfig::default() };
-        let out = train(&mut pinn, &optimizer(kind, lr), init, &tcfg, |e, t| {
-            progress(RunProgress::Epoch { epoch: e + 1, total: r.epochs, loss: t.total })
-        });
-        let train_s = t0.elapsed().as_secs_f64();
-        if let TrainStop::Diverged { .. } = &out.stop {
-            // Recorded as diverged: no plan is flown from a run that diverged.
-            rows.push(RunRow {
-                model: format!("PINN ({label})"),
-                status: out.stop.to_string(),
-                lr: Some(lr),
-                metrics: None,
-                plan: None,
-                train_s,
-                flight_s: 0.0,
-                record: None,
-            });
-            continue;
-        }
-        let status = String::from("ok");
-        let pe = plan_errors(&pinn, &out.params, vehicle, &path, 1.0 / opts.tick_hz);
-        progress(RunProgress::Phase(format!("flying the PINN controller ({label})")));
-        let t1 = Instant::now();
-        let plan = Plan::sample(&pinn, &out.params, vehicle, &path, opts.tick_hz);
-        let flight =
-            fly_with(&pinn_cascade, vehicle, &path, &opts, Perturbation::default(), |t| plan.guide(t));
-        let (metrics, record, status) = match flight {
-            Ok(f) => (Some(f.metrics), Some(f.record), status),
-            Err(e) => (None, None, format!("{status}; the flight stopped: {e}")),
+        progress(RunProgress::Phase(format!("training the PINN with {} at lr {lr:e}", kind.label())));
+        let training = Training {
+            optimizer: kind,
+            lr,
+            frac_order: r.frac_order,
+            schedule: schedule(kind),
+            keep_best: true,
+            epochs: r.epochs,
+            seed: r.seed,
         };
-        rows.push(RunRow {
-            model: format!("PINN ({label})"),
-            status,
-            lr: Some(lr),
-            metrics,
-            plan: Some([pe.position_mae, pe.position_max, pe.attitude_mae]),
-            train_s,
-            flight_s: t1.elapsed().as_secs_f64(),
-            record,
-        });
+        let mut row = bench.pinn(&popts, &training, &mut |epoch, loss| {
+            progress(RunProgress::Epoch { epoch, total: r.epochs, loss })
+        })?;
+        row.timing.train_s += sweep_s;
+        rows.push(row);
     }
     Ok(rows)
 }
@@ -336,8 +491,8 @@ pub fn markdown(rows: &[RunRow]) -> String {
                 "| {} | {} | {:.1} | {:.2} | {} |\n",
                 r.model,
                 cells.join(" | "),
-                r.train_s,
-                r.flight_s,
+                r.timing.train_s,
+                r.timing.flight_s,
                 r.status
             );
         }

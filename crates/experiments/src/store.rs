@@ -1,0 +1,61 @@
+//! Files that are never seen half-written: a temporary file beside the target, synced, then
+//! renamed over it (a rename within one directory is atomic on POSIX file systems).
+
+use std::io::Write;
+use std::path::Path;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+/// Writes `path` atomically with `write`, creating its directory. The temporary file is
+/// `.NAME.PID.K.tmp` in the same directory, so that concurrent writers (threads or the processes
+/// of several shards sharing a directory) never share one.
+pub fn write_atomically(
+    path: &Path,
+    write: impl FnOnce(&mut std::io::BufWriter<std::fs::File>) -> std::io::Result<()>,
+) -> std::io::Result<()> {
+    static COUNTER: AtomicU64 = AtomicU64::new(0);
+    let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir).map_err(|e| with_path(e, "creating", dir))?;
+    let name = path.file_name().map_or_else(Default::default, |n| n.to_string_lossy().into_owned());
+    let k = COUNTER.fetch_add(1, Ordering::Relaxed);
+    let tmp = dir.join(format!(".{name}.{}.{k}.tmp", std::process::id()));
+    let result = (|| {
+        let mut f = std::io::BufWriter::new(std::fs::File::create(&tmp)?);
+        write(&mut f)?;
+        f.into_inner().map_err(|e| e.into_error())?.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result.map_err(|e| with_path(e, "writing", path))
+}
+
+/// [`write_atomically`] of bytes.
+pub fn write_bytes(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    write_atomically(path, |f| f.write_all(bytes))
+}
+
+fn with_path(e: std::io::Error, what: &str, path: &Path) -> std::io::Error {
+    std::io::Error::new(e.kind(), format!("{what} {}: {e}", path.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn writes_replace_whole_files_and_leave_no_temporaries() {
+        let dir = std::env::temp_dir().join(format!("quadpinn-store-{}", std::process::id()));
+        let file = dir.join("sub").join("a.json");
+        write_bytes(&file, b"first").unwrap();
+        write_bytes(&file, b"second").unwrap();
+        assert_eq!(std::fs::read(&file).unwrap(), b"second");
+        let failed = write_atomically(&file, |_| Err(std::io::Error::other("boom")));
+        assert!(failed.unwrap_err().to_string().contains("a.json"));
+        assert_eq!(std::fs::read(&file).unwrap(), b"second", "a failed write leaves the old file");
+        let names: Vec<_> =
+            std::fs::read_dir(dir.join("sub")).unwrap().map(|e| e.unwrap().file_name()).collect();
+        assert_eq!(names, ["a.json"]);
+        std::fs::remove_dir_all(dir).unwrap();
+    }
+}
