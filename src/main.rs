@@ -5,7 +5,8 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand, ValueEnum};
-use experiments::replay::{parse_rotor_csv, replay, write_trajectory_csv};
+use experiments::replay::{parse_rotor_csv, replay, save_trajectory_csv};
+use experiments::store::{slug, write_bytes};
 use quad_dynamics::params::PAPER_VEHICLE_TOML;
 use quad_dynamics::state::idx;
 use quad_dynamics::{AnyIntegrator, DormandPrince, Euler, Rk4, SimOptions, Vehicle};
@@ -217,7 +218,7 @@ fn simulate(args: SimulateArgs) -> Result<()> {
     let traj = replay(&vehicle, &schedule, &integrator, &opts).context("simulation stopped")?;
     let wall = start.elapsed().as_secs_f64();
 
-    write_atomically(&args.out, |f| Ok(write_trajectory_csv(f, &traj)?))?;
+    save_trajectory_csv(&args.out, &traj)?;
     let last = traj.samples.last().expect("a flight has at least its initial sample");
     eprintln!(
         "simulated {:.3} s ({} ticks, {} plant evaluations) in {:.3} s; final position ({:.4}, {:.4}, {:.4}) m, attitude ({:.4}, {:.4}, {:.4}) rad",
@@ -280,7 +281,7 @@ fn fly(args: FlyArgs) -> Result<()> {
         flight.record.samples.len()
     );
     if let Some(out) = &args.out {
-        write_atomically(out, |f| Ok(write_trajectory_csv(f, &flight.record)?))?;
+        save_trajectory_csv(out, &flight.record)?;
         eprintln!("wrote {}", out.display());
     }
     Ok(())
@@ -341,12 +342,7 @@ fn run_main(args: RunArgs) -> Result<()> {
         "wall_s": t0.elapsed().as_secs_f64(),
         "rows": rows,
     });
-    let write_text = |name: &str, text: &str| -> Result<()> {
-        write_atomically(&dir.join(name), |f| {
-            use std::io::Write;
-            Ok(f.write_all(text.as_bytes())?)
-        })
-    };
+    let write_text = |name: &str, text: &str| write_bytes(&dir.join(name), text.as_bytes());
     write_text(
         "summary.md",
         &format!(
@@ -363,15 +359,7 @@ config {cfg_name}, seed {}, git {revision}
     write_text("config.toml", &toml::to_string(&cfg).context("serializing the resolved config")?)?;
     for r in &rows {
         if let Some(rec) = &r.record {
-            let slug: String = r
-                .model
-                .chars()
-                .map(|c| if c.is_ascii_alphanumeric() || c == '-' { c.to_ascii_lowercase() } else { '_' })
-                .collect();
-            write_atomically(
-                &dir.join("trajectories").join(format!("{}.csv", slug.trim_matches('_'))),
-                |f| Ok(write_trajectory_csv(f, rec)?),
-            )?;
+            save_trajectory_csv(&dir.join("trajectories").join(format!("{}.csv", slug(&r.model))), rec)?;
         }
     }
     write_figures(&dir, &cfg, &vehicle, &rows)?;
@@ -409,10 +397,7 @@ fn write_figures(
         ("fig5_states.svg", states_figure(&path, &model, &pair)?),
         ("fig6_errors.svg", errors_figure(&path, &model, &all)?),
     ] {
-        write_atomically(&dir.join(name), |f| {
-            use std::io::Write;
-            Ok(f.write_all(svg.as_bytes())?)
-        })?;
+        write_bytes(&dir.join(name), svg.as_bytes())?;
     }
     Ok(())
 }
@@ -494,10 +479,7 @@ fn tune(args: TuneArgs) -> Result<()> {
         result.evaluation.margin_violation
     );
     let text = toml::to_string(&best).context("serializing the tuned controller")?;
-    write_atomically(&args.out, |f| {
-        use std::io::Write;
-        Ok(f.write_all(text.as_bytes())?)
-    })?;
+    write_bytes(&args.out, text.as_bytes())?;
     let m = &result.evaluation.nominal.metrics.axes;
     eprintln!(
         "cost {:.4e} -> {:.4e} in {} evaluations ({:.1} s); MAE x {:.3e} y {:.3e} z {:.3e} m, roll {:.3e} pitch {:.3e} yaw {:.3e} rad; wrote {}",
@@ -537,19 +519,5 @@ fn optbench(args: OptbenchArgs) -> Result<()> {
         rows.iter().map(|r| r.runs).sum::<usize>(),
         start.elapsed().as_secs_f64()
     );
-    Ok(())
-}
-
-/// Writes through a temporary file in the same folder, then renames: no half-written outputs.
-fn write_atomically(path: &Path, write: impl FnOnce(&mut std::fs::File) -> Result<()>) -> Result<()> {
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    }
-    let tmp = path.with_extension("tmp");
-    let mut f = std::fs::File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
-    write(&mut f).with_context(|| format!("writing {}", tmp.display()))?;
-    f.sync_all()?;
-    std::fs::rename(&tmp, path)
-        .with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))?;
     Ok(())
 }

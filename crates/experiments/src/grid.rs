@@ -32,11 +32,11 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::{ExperimentConfig, RunConfig, RunOptimizer, SimConfig};
 use crate::pinn::PinnOptions;
-use crate::replay::write_trajectory_csv;
+use crate::replay::save_trajectory_csv;
 use crate::run::{
     Bench, Prepared, RunError, RunRow, SweepSettings, Training, no_stable_rate, prepare, schedule,
 };
-use crate::store::{write_atomically, write_bytes};
+use crate::store::{slug, write_bytes};
 use crate::trajectory::TrajectoryConfig;
 
 /// configs/ablation.toml, compiled in: the paper's grid.
@@ -319,15 +319,6 @@ impl Unit {
             _ => None,
         }
     }
-}
-
-/// Lower-case letters, digits and `-`; anything else becomes `_`.
-fn slug(name: &str) -> String {
-    let s: String = name
-        .chars()
-        .map(|c| if c.is_ascii_alphanumeric() || c == '-' { c.to_ascii_lowercase() } else { '_' })
-        .collect();
-    s.trim_matches('_').to_string()
 }
 
 /// The result file of a unit (`runs/ID.json`).
@@ -719,9 +710,7 @@ pub fn ablate(
                 let row = grid.run_unit(unit, &have)?;
                 let keep_trajectory = !matches!(unit, Unit::Pinn { seed, .. } if *seed != first_seed);
                 if let (Some(rec), true) = (&row.record, keep_trajectory) {
-                    write_atomically(&traj_dir.join(format!("{id}.csv")), |f| {
-                        write_trajectory_csv(f, rec).map_err(|e| std::io::Error::other(e.to_string()))
-                    })?;
+                    save_trajectory_csv(&traj_dir.join(format!("{id}.csv")), rec)?;
                 }
                 let summary = format!("{}: {}", row.model, row.status);
                 let rec = RunRecord { id: id.clone(), unit: unit.clone(), row };

@@ -98,6 +98,11 @@ pub fn write_trajectory_csv<W: Write>(out: W, traj: &Trajectory) -> Result<(), E
     Ok(())
 }
 
+/// Writes a trajectory CSV file atomically ([`crate::store::write_atomically`]).
+pub fn save_trajectory_csv(path: &std::path::Path, traj: &Trajectory) -> std::io::Result<()> {
+    crate::store::write_atomically(path, |f| write_trajectory_csv(f, traj).map_err(std::io::Error::other))
+}
+
 /// Reads a trajectory written by [`write_trajectory_csv`] back: the twelve state columns are
 /// restored exactly; rotor states, commands and integrator counters (not in the file) are zero.
 pub fn read_trajectory_csv(text: &str, file: &str) -> Result<Trajectory, ExperimentError> {

@@ -35,6 +35,16 @@ pub fn write_bytes(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     write_atomically(path, |f| f.write_all(bytes))
 }
 
+/// A file-name form of a label: ASCII letters (lower-cased), digits and `-` kept, anything
+/// else `_`, no `_` at the ends (`PID (pid-tuned)` -> `pid__pid-tuned`).
+pub fn slug(name: &str) -> String {
+    let s: String = name
+        .chars()
+        .map(|c| if c.is_ascii_alphanumeric() || c == '-' { c.to_ascii_lowercase() } else { '_' })
+        .collect();
+    s.trim_matches('_').to_string()
+}
+
 fn with_path(e: std::io::Error, what: &str, path: &Path) -> std::io::Error {
     std::io::Error::new(e.kind(), format!("{what} {}: {e}", path.display()))
 }
