@@ -51,14 +51,15 @@ fn range(values: impl Iterator<Item = f64>) -> std::ops::Range<f64> {
     (lo - pad)..(hi + pad)
 }
 
-/// Figure 4: the xy path of every flight against the reference, up to 5.8 s, 12.4 s and 25.2 s.
+/// Figure 4: the xy path of every flight against the reference, up to 5.8 s, 12.4 s and 25.2 s,
+/// and the whole path in 3D (axes x, z up, y).
 pub fn path_figure(path: &Path, series: &[Series<'_>]) -> Result<String, FigureError> {
     let e = err("the path figure");
     let mut svg = String::new();
     {
-        let root = SVGBackend::with_string(&mut svg, (1500, 520)).into_drawing_area();
+        let root = SVGBackend::with_string(&mut svg, (2000, 520)).into_drawing_area();
         root.fill(&WHITE).map_err(&e)?;
-        let panels = root.split_evenly((1, 3));
+        let panels = root.split_evenly((1, 4));
         let reference: Vec<(f64, f64)> =
             (0..=2520).map(|k| path.at(k as f64 * 0.01)).map(|r| (r.position.x, r.position.y)).collect();
         for (panel, t_end) in panels.iter().zip([5.8, 12.4, 25.2]) {
@@ -96,6 +97,31 @@ pub fn path_figure(path: &Path, series: &[Series<'_>]) -> Result<String, FigureE
                 .border_style(BLACK)
                 .draw()
                 .map_err(&e)?;
+        }
+        // The whole flight in 3D: the paper's Figure 4 shows the path in space as well.
+        let z: Vec<f64> = (0..=2520).map(|k| path.at(k as f64 * 0.01).position.z).collect();
+        let zr = range(
+            z.iter()
+                .copied()
+                .chain(series.iter().flat_map(|s| s.record.samples.iter().map(|p| p.state[idx::POS + 2]))),
+        );
+        let mut chart = ChartBuilder::on(&panels[3])
+            .caption("path in space, whole flight", ("sans-serif", 18))
+            .margin(10)
+            .build_cartesian_3d(-2.4f64..2.4, zr, -2.4f64..2.4)
+            .map_err(&e)?;
+        chart.configure_axes().draw().map_err(&e)?;
+        let reference3: Vec<(f64, f64, f64)> =
+            reference.iter().zip(&z).map(|(&(x, y), &z)| (x, z, y)).collect();
+        chart.draw_series(LineSeries::new(reference3, BLACK.stroke_width(1))).map_err(&e)?;
+        for (i, s) in series.iter().enumerate() {
+            let c = PALETTE[i % PALETTE.len()];
+            let pts = s
+                .record
+                .samples
+                .iter()
+                .map(|p| (p.state[idx::POS], p.state[idx::POS + 2], p.state[idx::POS + 1]));
+            chart.draw_series(LineSeries::new(pts, c.stroke_width(2))).map_err(&e)?;
         }
         root.present().map_err(&e)?;
     }
@@ -198,7 +224,11 @@ pub fn states_figure(path: &Path, model: &FlatModel, series: &[Series<'_>]) -> R
     time_panels("the states figure", (1600, 1100), (4, 3), t_end, 55, &names, panels)
 }
 
-/// Figures 6-9: the error (desired minus flown) of every flight on each of the six axes.
+/// The smallest error drawn by [`errors_figure`], m or rad.
+pub const ERROR_FLOOR: f64 = 1e-7;
+
+/// Figures 6-9: the error (desired minus flown) of every flight on each of the six axes, as
+/// log10 |e| (floored at [`ERROR_FLOOR`]).
 pub fn errors_figure(path: &Path, model: &FlatModel, series: &[Series<'_>]) -> Result<String, FigureError> {
     let index = [idx::POS, idx::POS + 1, idx::POS + 2, idx::EULER, idx::EULER + 1, idx::EULER + 2];
     // The flights share their tick times: the desired values are computed once per time.
@@ -225,11 +255,16 @@ pub fn errors_figure(path: &Path, model: &FlatModel, series: &[Series<'_>]) -> R
                 .collect()
         })
         .collect();
+    // On a log scale of |e|: the controllers compared differ by orders of magnitude, and on
+    // linear axes the good ones vanish beside a bad one. Errors below the floor sit on it.
     let panels = (0..6)
         .map(|a| Panel {
-            title: format!("error in {} ({})", AXES[a], if a < 3 { "m" } else { "rad" }),
+            title: format!("log10 |error in {}| ({})", AXES[a], if a < 3 { "m" } else { "rad" }),
             reference: Vec::new(),
-            lines: errors.iter().map(|es| es.iter().map(|(t, v)| (*t, v[a])).collect()).collect(),
+            lines: errors
+                .iter()
+                .map(|es| es.iter().map(|(t, v)| (*t, v[a].abs().max(ERROR_FLOOR).log10())).collect())
+                .collect(),
         })
         .collect();
     let names: Vec<&str> = series.iter().map(|s| s.name).collect();
