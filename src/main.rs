@@ -304,7 +304,13 @@ fn run_main(args: RunArgs) -> Result<()> {
     let revision = git_revision();
     let started =
         std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
-    let dir = args.out_dir.join(format!("run-{started}"));
+    // run-<unix s>, or run-<unix s>-2, -3, ... when runs start in the same second.
+    let dir = (1..)
+        .map(|k| {
+            args.out_dir.join(if k == 1 { format!("run-{started}") } else { format!("run-{started}-{k}") })
+        })
+        .find(|d| !d.exists())
+        .expect("a free name");
     let bar = indicatif::ProgressBar::new(cfg.run.epochs as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template("{msg:50} {bar:30} {pos}/{len} ({elapsed}, eta {eta})")

@@ -1,7 +1,7 @@
 //! One training epoch of the paper-sized PINN: 6 x 128 tanh, N = 1000 collocation points, 10
 //! outputs, value and two time derivatives, the quadcopter loss, backward pass and an Adam step;
-//! f32 and f64, one thread (one block) and two threads (two fixed blocks of points). The same
-//! network and N as shared/refs/pinn_ref_jax.py.
+//! f32 and f64, on one and two threads, with the points in 1 to 8 fixed blocks. The same network
+//! and N as shared/refs/pinn_ref_jax.py.
 //!
 //! Run: `cargo bench -p pinn-core --bench epoch`
 
@@ -51,17 +51,17 @@ fn problem<F: Scalar>(n: usize, blocks: usize) -> (Pinn<F, QuadLoss>, Vec<F>) {
     (Pinn::with_blocks(mlp, head, loss, times, blocks), params)
 }
 
-fn bench_precision<F: Scalar>(c: &mut Criterion, label: &str, threads: usize) {
-    // One block on one thread; two fixed blocks on rayon's pool of two threads.
-    let (mut pinn, mut params) = problem::<F>(1000, threads);
+fn bench_precision<F: Scalar>(c: &mut Criterion, label: &str, threads: usize, blocks: usize) {
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("a pool");
+    let (mut pinn, mut params) = problem::<F>(1000, blocks);
     let adam = Adam::new(AdamConfig::default()).expect("valid");
     let mut state = <Adam as Optimizer<F>>::init(&adam, params.len());
     let mut grad = vec![F::zero(); params.len()];
     let mut g = c.benchmark_group("epoch");
     g.measurement_time(Duration::from_secs(8)).sample_size(40);
-    g.bench_function(format!("6x128_tanh_n1000_{label}_{threads}thread"), |b| {
+    g.bench_function(format!("6x128_tanh_n1000_{label}_{threads}thread_{blocks}block"), |b| {
         b.iter(|| {
-            let t = pinn.loss_and_grad(&params, &mut grad);
+            let t = pool.install(|| pinn.loss_and_grad(&params, &mut grad));
             adam.step(1e-3, &mut params, &grad, &mut state).expect("finite");
             black_box(t.total)
         })
@@ -70,10 +70,12 @@ fn bench_precision<F: Scalar>(c: &mut Criterion, label: &str, threads: usize) {
 }
 
 fn benches(c: &mut Criterion) {
-    rayon::ThreadPoolBuilder::new().num_threads(2).build_global().expect("the global pool is built once");
-    for threads in [1, 2] {
-        bench_precision::<f32>(c, "f32", threads);
-        bench_precision::<f64>(c, "f64", threads);
+    // One thread: the points in 1 block (the default below 300 points) or in several blocks run
+    // one after the other, so that a block's three streams stay in cache. Two threads: two
+    // blocks (the default from 300 points on) or more, shared by the two.
+    for (threads, blocks) in [(1, 1), (1, 4), (1, 8), (2, 2), (2, 4), (2, 8)] {
+        bench_precision::<f32>(c, "f32", threads, blocks);
+        bench_precision::<f64>(c, "f64", threads, blocks);
     }
 }
 
