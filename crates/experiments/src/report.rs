@@ -54,6 +54,8 @@ pub struct Aggregate {
     pub expected: usize,
     /// Runs found.
     pub found: usize,
+    /// Runs found that flew (the metrics' sample).
+    pub flown: usize,
     /// Outcomes of the runs found, by kind.
     pub outcomes: BTreeMap<String, usize>,
     /// Epochs at which the diverged runs diverged.
@@ -101,6 +103,7 @@ impl Aggregate {
             cell,
             expected,
             found: runs.len(),
+            flown: flown.len(),
             outcomes,
             diverged_at,
             lrs,
@@ -411,7 +414,7 @@ fn table_md(
         let cellv: Vec<String> = match &agg.metrics {
             Some(m) => (0..3)
                 .flat_map(|k| (0..3).map(move |a| (k, a)))
-                .map(|(k, a)| cell_text(&m[k][3 * half + a], sc[k], agg.found > 1))
+                .map(|(k, a)| cell_text(&m[k][3 * half + a], sc[k], agg.flown > 1))
                 .collect(),
             None => vec!["-".into(); 9],
         };
