@@ -1,9 +1,12 @@
 //! # experiments
 //!
-//! The top of the quadpinn stack: what the `quadpinn` program and `cargo xtask` run. So far it
-//! replays logged rotor commands through the plant ([`replay`]) and tabulates the optimizers on
-//! classical test functions ([`optbench`]); later issues add the star
-//! trajectory, the controllers' flights, the metrics, the tables and the ablation grid.
+//! The top of the quadpinn stack: what the `quadpinn` program and `cargo xtask` run. Trajectories
+//! ([`trajectory`]: the paper's star, waypoints, circle, figure-eight, hover), flights of a
+//! controller cascade with the paper's metrics ([`flight`]), gain tuning ([`tune`]), the
+//! quadcopter PINN on a trajectory and its plan as a controller ([`pinn`]), the rows of the tables
+//! and the main job ([`run`]), the ablation grid of the paper's Tables 1-8 with resume and shards
+//! ([`grid`]) and its report beside the paper's numbers ([`report`], [`paper`]), SVG figures
+//! ([`figures`]), the optimizer table ([`optbench`]) and rotor-command replay ([`replay`]).
 //!
 //! ```
 //! use experiments::replay::{parse_rotor_csv, replay, write_trajectory_csv};

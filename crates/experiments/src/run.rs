@@ -1,5 +1,8 @@
-//! The main job (`quadpinn run`): fly the baselines, train one PINN per optimizer and fly it as a
-//! controller, on the trajectory of an experiment config; tables in Markdown, CSV and JSON.
+//! The rows of the tables and the main job (`quadpinn run`). [`Bench`] makes a row: a baseline
+//! cascade's flight, a stability sweep, or a PINN's training and its flight as a controller; the
+//! main job and the ablation grid ([`crate::grid`]) are both made of it. [`run`] flies the
+//! baselines and one PINN per optimizer on the trajectory of an experiment config; tables in
+//! Markdown and CSV.
 
 use std::time::Instant;
 
