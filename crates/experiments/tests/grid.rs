@@ -142,8 +142,11 @@ fn shards_cover_the_grid_once_and_merge_to_the_whole() {
     let parts: Vec<PathBuf> = (1..=3).map(|i| scratch(&format!("shard{i}"))).collect();
     let mut ids = Vec::new();
     for (i, dir) in parts.iter().enumerate() {
+        // --resume on a fresh directory simply starts (the Slurm script of docs/cluster.md always
+        // passes it).
         let shard = Shard { index: i + 1, count: 3 };
-        ids.extend(ablate(&grid, &AblateOptions { shard, ..opts(dir, 1) }, &|_| {}).unwrap().computed);
+        let o = AblateOptions { shard, resume: true, ..opts(dir, 1) };
+        ids.extend(ablate(&grid, &o, &|_| {}).unwrap().computed);
     }
     ids.sort();
     let all: Vec<String> = {
