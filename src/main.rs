@@ -55,6 +55,10 @@ struct FlyArgs {
     /// Write the flown trajectory as CSV here
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Fly the PINN controller of this weights file (written by `quadpinn run` in weights/ or by
+    /// the grid): the --controller cascade (default: pid-tuned) closed around the network's plan
+    #[arg(long)]
+    pinn_weights: Option<PathBuf>,
 }
 
 #[derive(clap::Args)]
@@ -249,10 +253,16 @@ fn fly(args: FlyArgs) -> Result<()> {
     let cfg =
         ExperimentConfig::from_toml(&cfg_text).with_context(|| format!("experiment config {cfg_name}"))?;
     let path = Path::new(&cfg.trajectory).with_context(|| format!("experiment config {cfg_name}"))?;
-    let (ctl_text, ctl_name) = read_or_default(
-        &args.controller,
-        ("configs/controllers/pid-reference.toml", control_pid::cascade::REFERENCE_PID_TOML),
-    )?;
+    // The PINN controller closes the tuned PID cascade around its plan, as `quadpinn run` does.
+    let default_controller = if args.pinn_weights.is_some() {
+        (
+            "configs/controllers/pid-tuned.toml",
+            experiments::run::bundled_controller("pid-tuned").expect("bundled"),
+        )
+    } else {
+        ("configs/controllers/pid-reference.toml", control_pid::cascade::REFERENCE_PID_TOML)
+    };
+    let (ctl_text, ctl_name) = read_or_default(&args.controller, default_controller)?;
     let opts = cfg.sim.options();
     opts.validate().with_context(|| format!("experiment config {cfg_name}, [sim]"))?;
     let cascade = control_pid::Cascade::from_toml(&ctl_text, &vehicle, 1.0 / opts.tick_hz)
@@ -265,7 +275,21 @@ fn fly(args: FlyArgs) -> Result<()> {
     }
     let pert = Perturbation { latency_s: args.latency_s, motor_slowdown: args.motor_slowdown };
     let start = Instant::now();
-    let flight = fly(&cascade, &vehicle, &path, &opts, pert).context("flight stopped")?;
+    let name = cascade.raw().name.clone();
+    let flight = match &args.pinn_weights {
+        None => fly(&cascade, &vehicle, &path, &opts, pert),
+        Some(file) => {
+            let text =
+                std::fs::read_to_string(file).with_context(|| format!("reading {}", file.display()))?;
+            let (mlp, head, params) = pinn_core::weights::from_text::<f32>(&text, None)
+                .with_context(|| format!("weights file {}", file.display()))?;
+            let plan =
+                experiments::pinn::Plan::from_network(&mlp, &head, &params, &vehicle, &path, opts.tick_hz);
+            let controller = experiments::pinn::PinnController { plan, cascade };
+            experiments::flight::fly_controller(&controller, &vehicle, &path, &opts, pert)
+        }
+    }
+    .context("flight stopped")?;
     let wall = start.elapsed().as_secs_f64();
     println!("| axis | MAE | MSE | ISE | max |");
     println!("| --- | --- | --- | --- | --- |");
@@ -273,8 +297,8 @@ fn fly(args: FlyArgs) -> Result<()> {
         println!("| {name} | {:.4e} | {:.4e} | {:.4e} | {:.4e} |", a.mae, a.mse, a.ise, a.max);
     }
     eprintln!(
-        "{}: {:.1} s flown in {:.3} s, {} of {} ticks with rotor clipping",
-        cascade.raw().name,
+        "{}{name}: {:.1} s flown in {:.3} s, {} of {} ticks with rotor clipping",
+        if args.pinn_weights.is_some() { "PINN controller around " } else { "" },
         path.duration(),
         wall,
         flight.clipped_ticks,
@@ -366,6 +390,9 @@ config {cfg_name}, seed {}, git {revision}
     for r in &rows {
         if let Some(rec) = &r.record {
             save_trajectory_csv(&dir.join("trajectories").join(format!("{}.csv", slug(&r.model))), rec)?;
+        }
+        if let Some(w) = &r.weights {
+            write_bytes(&dir.join("weights").join(format!("{}.txt", slug(&r.model))), w.as_bytes())?;
         }
     }
     write_figures(&dir, &cfg, &vehicle, &rows)?;

@@ -194,6 +194,27 @@ fn run_writes_tables_config_and_trajectories() {
     // The resolved config reads back as the same experiment.
     let back = std::fs::read_to_string(run.join("config.toml")).unwrap();
     assert!(back.contains("epochs = 60") && back.contains("glfgd"), "{back}");
+
+    // The saved network flies again without training, to the same metrics (the fly table prints
+    // 5 significant digits; the run's JSON has every bit).
+    let weights = run.join("weights/pinn__adam.txt");
+    let f =
+        quadpinn(&["fly", "--config", cfg.to_str().unwrap(), "--pinn-weights", weights.to_str().unwrap()]);
+    assert!(f.status.success(), "{}", stderr(&f));
+    assert!(stderr(&f).contains("PINN controller around"), "{}", stderr(&f));
+    let row = meta["rows"].as_array().unwrap().iter().find(|r| r["model"] == "PINN (Adam)").unwrap();
+    let mae_x = row["metrics"]["axes"][0]["mae"].as_f64().unwrap();
+    let table = String::from_utf8_lossy(&f.stdout);
+    assert!(table.contains(&format!("| x | {mae_x:.4e} |")), "{mae_x:.4e} not in\n{table}");
+    // A weights file of another architecture is refused with the field named.
+    let bad = dir.join("bad.txt");
+    std::fs::write(
+        &bad,
+        std::fs::read_to_string(&weights).unwrap().replacen("precision f32", "precision f64", 1),
+    )
+    .unwrap();
+    let f = quadpinn(&["fly", "--config", cfg.to_str().unwrap(), "--pinn-weights", bad.to_str().unwrap()]);
+    assert!(!f.status.success() && stderr(&f).contains("precision"), "{}", stderr(&f));
 }
 
 #[test]

@@ -1,11 +1,11 @@
 //! Flying a controller along a reference: the closed loop of the cascade and the plant, the
 //! desired attitude from flatness, and the paper's error metrics.
 
-use control_pid::{Cascade, Controller, FlatModel, flat_state};
+use control_pid::{Cascade, CascadeCommand, Controller, FlatModel, flat_state};
 use quad_dynamics::rotation::{euler_from_rotation, wrap_angle};
 use quad_dynamics::state::{block, idx};
 use quad_dynamics::{
-    DynamicsError, MotorModel, Quadcopter, Rk4, SimOptions, Trajectory, Vehicle, Wind, simulate,
+    DynamicsError, MotorModel, Quadcopter, Rk4, SimOptions, StateVector, Trajectory, Vehicle, Wind, simulate,
 };
 use serde::{Deserialize, Serialize};
 
@@ -141,14 +141,48 @@ pub fn fly_with(
     perturbation: Perturbation,
     mut guide: impl FnMut(f64) -> (control_pid::FlatOutput, Option<control_pid::Feedforward>),
 ) -> Result<Flight, DynamicsError> {
+    fly_loop(vehicle, path, opts, perturbation, |x0| {
+        let mut state = cascade.init(x0);
+        move |t, x| {
+            let (r, ff) = guide(t);
+            cascade.update_with(&mut state, &r, ff.as_ref(), x)
+        }
+    })
+}
+
+/// Flies a controller whose reference is the time (such as [`crate::pinn::PinnController`])
+/// from a hover at the start of `path`; the errors are against `path`.
+pub fn fly_controller<C>(
+    controller: &C,
+    vehicle: &Vehicle,
+    path: &Path,
+    opts: &SimOptions,
+    perturbation: Perturbation,
+) -> Result<Flight, DynamicsError>
+where
+    C: Controller<Reference = f64, Measurement = StateVector, Command = CascadeCommand>,
+{
+    fly_loop(vehicle, path, opts, perturbation, |x0| {
+        let mut state = controller.init(x0);
+        move |t, x| controller.update(&mut state, &t, x)
+    })
+}
+
+/// The closed loop: `start(x0)` makes the per-tick step `(t, x) -> command` from the first state.
+fn fly_loop<S: FnMut(f64, &StateVector) -> CascadeCommand>(
+    vehicle: &Vehicle,
+    path: &Path,
+    opts: &SimOptions,
+    perturbation: Perturbation,
+    start: impl FnOnce(&StateVector) -> S,
+) -> Result<Flight, DynamicsError> {
     let plant = Quadcopter::new(slowed(vehicle, perturbation.motor_slowdown));
     let x0 = plant.hover_state(path.start());
     let opts = SimOptions { duration_s: path.duration(), latency_s: perturbation.latency_s, ..*opts };
-    let mut state = cascade.init(&x0);
+    let mut step = start(&x0);
     let mut clipped_ticks = 0;
     let record = simulate(&plant, &Rk4, &Wind::None, &x0, &opts, |t, x| {
-        let (r, ff) = guide(t);
-        let cmd = cascade.update_with(&mut state, &r, ff.as_ref(), x);
+        let cmd = step(t, x);
         clipped_ticks += usize::from(cmd.clipped);
         cmd.rotor_speeds
     })?;

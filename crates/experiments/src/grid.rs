@@ -12,11 +12,13 @@
 //!
 //! Results go to one directory: `grid.toml` (the resolved grid), `sweeps/KEY.json`,
 //! `runs/ID.json` (a [`RunRecord`]) and, for the baselines and the first seed, the flown
-//! trajectory as `trajectories/ID.csv`. Every file is written atomically ([`crate::store`]), the
-//! trajectory before its record, so a grid killed at any moment leaves only whole files; with
-//! `resume` the units whose record exists are skipped. Units run in parallel on a rayon pool of
-//! `jobs` threads, each unit on one thread; a unit's numbers do not depend on the others or on
-//! the order, so any `jobs` gives the same files apart from their `timing` fields.
+//! trajectory as `trajectories/ID.csv` and the trained network as `weights/ID.txt`
+//! (`pinn_core::weights`; `quadpinn fly --pinn-weights` flies it again). Every file is written
+//! atomically ([`crate::store`]), the trajectory and weights before their record, so a grid
+//! killed at any moment leaves only whole files; with `resume` the units whose record exists are
+//! skipped. Units run in parallel on a rayon pool of `jobs` threads, each unit on one thread; a
+//! unit's numbers do not depend on the others or on the order, so any `jobs` gives the same files
+//! apart from their `timing` fields.
 //!
 //! Sharding: unit `i` of the full list (in the order of [`Grid::units`]) belongs to shard
 //! `i mod n + 1` of `n`. A shard computes the sweeps its own units need (the sweeps are
@@ -640,7 +642,8 @@ pub fn ablate(
     progress: &(dyn Fn(GridEvent) + Sync),
 ) -> Result<AblateSummary, GridError> {
     let out = &opts.out;
-    let (runs_dir, sweeps_dir, traj_dir) = (out.join("runs"), out.join("sweeps"), out.join("trajectories"));
+    let (runs_dir, sweeps_dir) = (out.join("runs"), out.join("sweeps"));
+    let (traj_dir, weights_dir) = (out.join("trajectories"), out.join("weights"));
     let text = grid.cfg.to_toml();
     let grid_file = out.join("grid.toml");
     match std::fs::read_to_string(&grid_file) {
@@ -709,8 +712,13 @@ pub fn ablate(
                 let id = unit.id();
                 let row = grid.run_unit(unit, &have)?;
                 let keep_trajectory = !matches!(unit, Unit::Pinn { seed, .. } if *seed != first_seed);
-                if let (Some(rec), true) = (&row.record, keep_trajectory) {
-                    save_trajectory_csv(&traj_dir.join(format!("{id}.csv")), rec)?;
+                if keep_trajectory {
+                    if let Some(rec) = &row.record {
+                        save_trajectory_csv(&traj_dir.join(format!("{id}.csv")), rec)?;
+                    }
+                    if let Some(w) = &row.weights {
+                        write_bytes(&weights_dir.join(format!("{id}.txt")), w.as_bytes())?;
+                    }
                 }
                 let summary = format!("{}: {}", row.model, row.status);
                 let rec = RunRecord { id: id.clone(), unit: unit.clone(), row };

@@ -2,9 +2,9 @@
 //! named options (Fourier features, output scaling, hard initial conditions, drag in the residual),
 //! and the plan's errors against the reference.
 
-use control_pid::FlatModel;
+use control_pid::{Cascade, CascadeCommand, CascadeState, Controller, FlatModel};
 use pinn_core::{Activation, Head, LossKind, Mlp, MlpConfig, Pinn, QuadLoss, QuadModel, QuadWeights, Scalar};
-use quad_dynamics::{Mixer, Vehicle};
+use quad_dynamics::{Mixer, StateVector, Vehicle};
 
 use crate::flight::desired_at;
 use crate::trajectory::Path;
@@ -177,9 +177,22 @@ impl Plan {
         path: &Path,
         tick_hz: f64,
     ) -> Self {
+        Self::from_network(pinn.mlp(), pinn.head(), params, vehicle, path, tick_hz)
+    }
+
+    /// As [`Plan::sample`], from a network and head (for example loaded from a weights file).
+    pub fn from_network<F: Scalar>(
+        mlp: &Mlp,
+        head: &Head,
+        params: &[F],
+        vehicle: &Vehicle,
+        path: &Path,
+        tick_hz: f64,
+    ) -> Self {
         let n = (path.duration() * tick_hz).round() as usize + 1;
         let times: Vec<f64> = (0..n).map(|k| k as f64 / tick_hz).collect();
-        Self { tick_hz, n, q: pinn.predict(params, &times), mass: vehicle.mass_kg, gravity: vehicle.gravity }
+        let q = pinn_core::predict(mlp, head, params, &times);
+        Self { tick_hz, n, q, mass: vehicle.mass_kg, gravity: vehicle.gravity }
     }
 
     /// The cascade's reference (planned position, velocity, acceleration and yaw) and the
@@ -214,6 +227,33 @@ impl Plan {
             torque: nalgebra::Vector3::new(g(0, 7), g(0, 8), g(0, 9)),
         };
         (r, Some(ff))
+    }
+}
+
+/// The paper's PINN controller: `cascade` closed around the planned states of a trained network,
+/// with the network's thrust, Euler rates (as body rates) and torques as feedforward. Its
+/// reference is the time: everything else comes from the plan.
+#[derive(Debug, Clone)]
+pub struct PinnController {
+    /// The network's plan at the controller's ticks.
+    pub plan: Plan,
+    /// The feedback around it.
+    pub cascade: Cascade,
+}
+
+impl Controller for PinnController {
+    type Reference = f64;
+    type Measurement = StateVector;
+    type Command = CascadeCommand;
+    type State = CascadeState;
+
+    fn init(&self, x: &StateVector) -> CascadeState {
+        self.cascade.init(x)
+    }
+
+    fn update(&self, state: &mut CascadeState, t: &f64, x: &StateVector) -> CascadeCommand {
+        let (r, ff) = self.plan.guide(*t);
+        self.cascade.update_with(state, &r, ff.as_ref(), x)
     }
 }
 
@@ -257,15 +297,26 @@ mod tests {
         )
         .unwrap();
         let plan = Plan::sample(&pinn, &out.params, &vehicle, &path, opts.tick_hz);
-        let f = crate::flight::fly_with(
-            &pid,
+        let controller = PinnController { plan, cascade: pid };
+        let f = crate::flight::fly_controller(
+            &controller,
             &vehicle,
             &path,
             &opts,
             crate::flight::Perturbation::default(),
-            |t| plan.guide(t),
         )
         .unwrap();
+        // Saved and loaded, the network flies the same flight to the bit.
+        let text = pinn_core::weights::to_text(pinn.mlp(), pinn.head(), &out.params);
+        let (mlp, head, params) =
+            pinn_core::weights::from_text::<f64>(&text, Some(pinn.mlp().config())).unwrap();
+        let loaded = PinnController {
+            plan: Plan::from_network(&mlp, &head, &params, &vehicle, &path, opts.tick_hz),
+            ..controller
+        };
+        let again =
+            crate::flight::fly_controller(&loaded, &vehicle, &path, &opts, Default::default()).unwrap();
+        assert_eq!(again.metrics, f.metrics);
         // Measured when written: x, y MAE 9.0e-3 and 9.6e-3 m.
         assert_eq!(f.clipped_ticks, 0);
         assert!(f.metrics.axes[0].mae < 0.02 && f.metrics.axes[1].mae < 0.02, "{:?}", f.metrics);

@@ -13,8 +13,8 @@ use quad_dynamics::{SimOptions, Trajectory, Vehicle};
 use serde::{Deserialize, Serialize};
 
 use crate::config::{ExperimentConfig, RunConfig, RunOptimizer};
-use crate::flight::{AXES, Metrics, Perturbation, fly, fly_with};
-use crate::pinn::{PinnOptions, Plan, PlanErrors, build, plan_errors};
+use crate::flight::{AXES, Metrics, Perturbation, fly, fly_controller};
+use crate::pinn::{PinnController, PinnOptions, Plan, PlanErrors, build, plan_errors};
 use crate::trajectory::{Path, TrajectoryError};
 
 /// The controller files bundled with the program, by name.
@@ -123,6 +123,9 @@ pub struct RunRow {
     /// The flown trajectory.
     #[serde(skip)]
     pub record: Option<Trajectory>,
+    /// The trained network as a weights file (`pinn_core::weights`), for PINN rows that trained.
+    #[serde(skip)]
+    pub weights: Option<String>,
 }
 
 impl RunRow {
@@ -138,6 +141,7 @@ impl RunRow {
             plan: None,
             timing: Timing { train_s, flight_s: 0.0 },
             record: None,
+            weights: None,
         }
     }
 }
@@ -312,6 +316,7 @@ impl Bench<'_> {
             plan: None,
             timing: Timing { train_s: 0.0, flight_s: t0.elapsed().as_secs_f64() },
             record: Some(f.record),
+            weights: None,
         })
     }
 
@@ -366,11 +371,12 @@ impl Bench<'_> {
         }
         let plan_err = plan_errors(&pinn, &out.params, self.vehicle, self.path, 1.0 / self.sim.tick_hz);
         let t1 = Instant::now();
-        let plan = Plan::sample(&pinn, &out.params, self.vehicle, self.path, self.sim.tick_hz);
-        let flight =
-            fly_with(self.pinn_cascade, self.vehicle, self.path, self.sim, Perturbation::default(), |t| {
-                plan.guide(t)
-            });
+        let controller = PinnController {
+            plan: Plan::sample(&pinn, &out.params, self.vehicle, self.path, self.sim.tick_hz),
+            cascade: self.pinn_cascade.clone(),
+        };
+        let flight = fly_controller(&controller, self.vehicle, self.path, self.sim, Perturbation::default());
+        let weights = Some(pinn_core::weights::to_text(pinn.mlp(), pinn.head(), &out.params));
         let (outcome, status, metrics, record) = match flight {
             Ok(f) => (Outcome::Ok, "ok".to_string(), Some(f.metrics), Some(f.record)),
             Err(e) => (Outcome::FlightFailed, format!("the flight stopped: {e}"), None, None),
@@ -386,6 +392,7 @@ impl Bench<'_> {
             plan: Some(plan_err),
             timing: Timing { train_s, flight_s: t1.elapsed().as_secs_f64() },
             record,
+            weights,
         })
     }
 }

@@ -94,7 +94,10 @@ fn one_or_two_threads_give_the_same_files_and_a_killed_grid_resumes() {
         .filter(|r| r.row.metrics.is_some() && !matches!(&r.unit, Unit::Pinn { seed, .. } if *seed != 0))
         .count();
     assert!(kept >= 3 + 20, "{kept}: the baselines and at least the tuned cells fly");
-    assert_eq!(ca.len(), units + 16 + 1 + kept, "runs, sweeps, grid.toml, trajectories");
+    let weights =
+        runs.iter().filter(|r| matches!(&r.unit, Unit::Pinn { seed: 0, .. }) && r.row.plan.is_some()).count();
+    assert!(weights >= 20, "{weights}: every first-seed PINN that trained keeps its weights");
+    assert_eq!(ca.len(), units + 16 + 1 + kept + weights, "runs, sweeps, grid.toml, trajectories, weights");
     assert!(runs.iter().all(|r| r.row.outcome != Outcome::FlightFailed || r.row.metrics.is_none()));
 
     // Without --resume a finished directory is refused, untouched.

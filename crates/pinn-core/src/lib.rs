@@ -41,7 +41,7 @@ pub use loss::{Head, LossKind, LossTerms, QuadLoss, QuadModel, QuadWeights, Resi
 pub use mlp::{Mlp, MlpConfig, Workspace};
 pub use train::{
     Pinn, Schedule, Sweep, SweepPoint, TrainConfig, TrainOutcome, TrainStop, default_blocks, log_grid,
-    stability_sweep, train,
+    predict, stability_sweep, train,
 };
 
 /// The floating-point types the network runs on (`f32`, `f64`): fracgrad's `Real` for the

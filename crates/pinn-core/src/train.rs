@@ -174,14 +174,26 @@ impl<F: Scalar, R: Residual> Pinn<F, R> {
         big(&self.y[m..2 * m]) / (1.0 + big(&self.y[..m]))
     }
 
+    /// The output head.
+    pub fn head(&self) -> &Head {
+        &self.head
+    }
+
     /// The headed outputs at other times (allocates; for evaluation, not training).
     pub fn predict(&self, params: &[F], times: &[f64]) -> Vec<f64> {
-        let mut ws = self.mlp.workspace::<F>(times);
-        self.mlp.forward(params, &mut ws);
-        let mut q = vec![0.0; ws.outputs().len()];
-        self.head.forward(times, ws.outputs(), &mut q);
-        q
+        predict(&self.mlp, &self.head, params, times)
     }
+}
+
+/// The headed outputs of a network (for example one read with [`crate::weights::from_text`]) at
+/// `times`: value, first and second time derivative of every channel, in the layout of
+/// [`crate::loss::at`] (allocates; for evaluation, not training).
+pub fn predict<F: Scalar>(mlp: &Mlp, head: &Head, params: &[F], times: &[f64]) -> Vec<f64> {
+    let mut ws = mlp.workspace::<F>(times);
+    mlp.forward(params, &mut ws);
+    let mut q = vec![0.0; ws.outputs().len()];
+    head.forward(times, ws.outputs(), &mut q);
+    q
 }
 
 /// The learning rate over the epochs.
