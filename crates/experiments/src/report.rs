@@ -519,10 +519,15 @@ fn claims_md(
     let ff = find("PID+FF");
     let mut s = String::from(
         "## The paper's claim against ours (tanh, 6 hidden layers)\n\nChange of MAE against PID, per axis \
-         (negative: the PINN is better). The paper claims -25 to -35 % in position and -30 to -44 % in angle.\n\n\
+         (negative: the PINN is better; a factor where it is ten times worse or more). The paper claims -25 to \
+         -35 % in position and -30 to -44 % in angle.\n\n\
          | model | x | y | z | roll | pitch | yaw | x, y vs PID+FF |\n| --- | --- | --- | --- | --- | --- | --- | --- |\n",
     );
-    let pct = |ours: f64, base: f64| format!("{:+.0} %", 100.0 * (ours / base - 1.0));
+    // A change in percent, or a factor once it is tenfold or more (+233569701 % reads badly).
+    let pct = |ours: f64, base: f64| {
+        let r = ours / base;
+        if r >= 10.0 { format!("{} x", sig(r)) } else { format!("{:+.0} %", 100.0 * (r - 1.0)) }
+    };
     let ppid = paper_row(paper, 1, "PID").zip(paper_row(paper, 2, "PID"));
     for &hyper in hypers {
         for c in order.iter().filter(|c| c.hyper == hyper && c.activation == "tanh" && c.depth == 6) {
@@ -533,7 +538,7 @@ fn claims_md(
             };
             let v: Vec<String> = (0..6).map(|a| pct(m[0][a].mean, pid[0][a].mean)).collect();
             let vs_ff = ff.map_or("-".into(), |f| {
-                format!("{:.0}x", (m[0][0].mean + m[0][1].mean) / (f[0][0].mean + f[0][1].mean))
+                format!("{} x", sig((m[0][0].mean + m[0][1].mean) / (f[0][0].mean + f[0][1].mean)))
             });
             s += &format!("| {}, {} | {} | {vs_ff} |\n", agg.model, hyper.name(), v.join(" | "));
         }
