@@ -60,8 +60,10 @@ pub fn path_figure(path: &Path, series: &[Series<'_>]) -> Result<String, FigureE
         let root = SVGBackend::with_string(&mut svg, (2000, 520)).into_drawing_area();
         root.fill(&WHITE).map_err(&e)?;
         let panels = root.split_evenly((1, 4));
-        let reference: Vec<(f64, f64)> =
-            (0..=2520).map(|k| path.at(k as f64 * 0.01)).map(|r| (r.position.x, r.position.y)).collect();
+        // The reference every 10 ms, once for the four panels.
+        let reference3: Vec<(f64, f64, f64)> =
+            (0..=2520).map(|k| path.at(k as f64 * 0.01).position).map(|p| (p.x, p.z, p.y)).collect();
+        let reference: Vec<(f64, f64)> = reference3.iter().map(|&(x, _, y)| (x, y)).collect();
         for (panel, t_end) in panels.iter().zip([5.8, 12.4, 25.2]) {
             let mut chart = ChartBuilder::on(panel)
                 .caption(format!("xy path up to t = {t_end} s"), ("sans-serif", 18))
@@ -99,10 +101,10 @@ pub fn path_figure(path: &Path, series: &[Series<'_>]) -> Result<String, FigureE
                 .map_err(&e)?;
         }
         // The whole flight in 3D: the paper's Figure 4 shows the path in space as well.
-        let z: Vec<f64> = (0..=2520).map(|k| path.at(k as f64 * 0.01).position.z).collect();
         let zr = range(
-            z.iter()
-                .copied()
+            reference3
+                .iter()
+                .map(|p| p.1)
                 .chain(series.iter().flat_map(|s| s.record.samples.iter().map(|p| p.state[idx::POS + 2]))),
         );
         let mut chart = ChartBuilder::on(&panels[3])
@@ -111,8 +113,6 @@ pub fn path_figure(path: &Path, series: &[Series<'_>]) -> Result<String, FigureE
             .build_cartesian_3d(-2.4f64..2.4, zr, -2.4f64..2.4)
             .map_err(&e)?;
         chart.configure_axes().draw().map_err(&e)?;
-        let reference3: Vec<(f64, f64, f64)> =
-            reference.iter().zip(&z).map(|(&(x, y), &z)| (x, z, y)).collect();
         chart.draw_series(LineSeries::new(reference3, BLACK.stroke_width(1))).map_err(&e)?;
         for (i, s) in series.iter().enumerate() {
             let c = PALETTE[i % PALETTE.len()];
