@@ -57,7 +57,7 @@ pub struct Aggregate {
     /// Runs found that flew (the metrics' sample).
     pub flown: usize,
     /// Outcomes of the runs found, by kind.
-    pub outcomes: BTreeMap<String, usize>,
+    pub outcomes: BTreeMap<Outcome, usize>,
     /// Epochs at which the diverged runs diverged.
     pub diverged_at: Vec<usize>,
     /// The learning rates used.
@@ -76,8 +76,7 @@ impl Aggregate {
         let mut diverged_at = Vec::new();
         let mut lrs = Vec::new();
         for r in runs {
-            let name = serde_json::to_value(r.row.outcome).expect("serializes");
-            *outcomes.entry(name.as_str().unwrap_or("?").to_string()).or_insert(0) += 1;
+            *outcomes.entry(r.row.outcome).or_insert(0) += 1;
             if r.row.outcome == Outcome::Diverged {
                 diverged_at.push(r.row.epochs_run);
             }
@@ -118,15 +117,15 @@ impl Aggregate {
         let mut parts: Vec<String> = self
             .outcomes
             .iter()
-            .map(|(k, n)| match k.as_str() {
-                "diverged" => {
+            .map(|(k, n)| match k {
+                Outcome::Diverged => {
                     let (lo, hi) = (self.diverged_at[0], self.diverged_at[self.diverged_at.len() - 1]);
                     let at = if lo == hi { format!("epoch {lo}") } else { format!("epochs {lo}-{hi}") };
                     format!("{n} diverged ({at})")
                 }
-                "no_stable_rate" => format!("{n} no stable lr"),
-                "flight_failed" => format!("{n} flight failed"),
-                _ => format!("{n} {k}"),
+                Outcome::NoStableRate => format!("{n} no stable lr"),
+                Outcome::FlightFailed => format!("{n} flight failed"),
+                Outcome::Ok => format!("{n} ok"),
             })
             .collect();
         if self.found < self.expected {
@@ -453,7 +452,7 @@ fn csv_rows(csv: &mut String, agg: &Aggregate, paper: &[PaperRow]) {
         Some(c) => (c.hyper.name(), c.activation.as_str(), c.depth.to_string(), c.optimizer.name()),
         None => ("", "", String::new(), ""),
     };
-    let ok = agg.outcomes.get("ok").copied().unwrap_or(0);
+    let ok = agg.outcomes.get(&Outcome::Ok).copied().unwrap_or(0);
     let Some(m) = &agg.metrics else {
         *csv += &format!("\"{}\",{hyper},{act},{depth},{opt},{ok},{},,,,,\n", agg.model, agg.found);
         return;
