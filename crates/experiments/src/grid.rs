@@ -35,9 +35,7 @@ use serde::{Deserialize, Serialize};
 use crate::config::{ExperimentConfig, RunConfig, RunOptimizer, SimConfig};
 use crate::pinn::PinnOptions;
 use crate::replay::save_trajectory_csv;
-use crate::run::{
-    Bench, Prepared, RunError, RunRow, SweepSettings, Training, no_stable_rate, prepare, schedule,
-};
+use crate::run::{Bench, Prepared, RunError, RunRow, SweepSettings, Training, no_stable_rate, prepare};
 use crate::store::{slug, write_bytes};
 use crate::trajectory::TrajectoryConfig;
 
@@ -562,15 +560,7 @@ impl Grid {
                         None => return Ok(no_stable_rate(kind, r, 0.0)),
                     },
                 };
-                Training {
-                    optimizer: kind,
-                    lr,
-                    frac_order: r.frac_order,
-                    schedule: schedule(kind),
-                    keep_best: true,
-                    epochs: r.epochs,
-                    seed,
-                }
+                Training::tuned(kind, lr, r, seed)
             }
         };
         Ok(self.bench().pinn(&opts, &training, &mut |_, _| {})?)

@@ -286,74 +286,7 @@ pub fn build(dirs: &[PathBuf]) -> Result<Report, GridError> {
     md += &claims_md(g.hyper.as_slice(), &order, &cells, &baselines, &paper);
     md += &sweeps_md(&sweeps);
 
-    // Figures from the first seed's trajectories.
-    let path = crate::trajectory::Path::new(&cfg.trajectory).map_err(crate::run::RunError::from)?;
-    let model = FlatModel::of(&vehicle);
-    let first = cfg.run.seed;
-    let load_traj = |id: &str| -> Result<Option<Trajectory>, GridError> {
-        match trajectories.get(id) {
-            None => Ok(None),
-            Some(f) => {
-                let text = std::fs::read_to_string(f)?;
-                read_trajectory_csv(&text, &f.display().to_string())
-                    .map(Some)
-                    .map_err(|e| GridError::Corrupt { file: f.clone(), message: e.to_string() })
-            }
-        }
-    };
-    let mut base_traj = Vec::new();
-    for (u, agg) in units.iter().filter(|u| matches!(u, Unit::Baseline(_))).zip(&baselines) {
-        if let Some(t) = load_traj(&u.id())? {
-            base_traj.push((agg.model.clone(), t));
-        }
-    }
-    let mut figures = Vec::new();
-    let mut best_pinn: Option<(f64, String, Trajectory)> = None;
-    for &hyper in &g.hyper {
-        for (k, pair) in TABLE_PAIRS.iter().enumerate() {
-            let mut lines = base_traj.clone();
-            for &optimizer in &g.optimizers {
-                let cell =
-                    Cell { activation: pair.activation.name().into(), depth: pair.depth, optimizer, hyper };
-                let id = Unit::Pinn { cell: cell.clone(), seed: first }.id();
-                if let Some(t) = load_traj(&id)? {
-                    let xy = runs[&id].row.metrics.map_or(f64::INFINITY, |m| m.axes[0].mae + m.axes[1].mae);
-                    let name = format!("PINN ({}), {}", optimizer.label(), hyper.name());
-                    if best_pinn.as_ref().is_none_or(|b| xy < b.0) {
-                        best_pinn = Some((xy, name.clone(), t.clone()));
-                    }
-                    lines.push((format!("PINN ({})", optimizer.label()), t));
-                }
-            }
-            if lines.len() > base_traj.len() {
-                let series: Vec<Series> = lines.iter().map(|(n, t)| Series { name: n, record: t }).collect();
-                let svg = errors_figure(&path, &model, &series)
-                    .map_err(|e| std::io::Error::other(e.to_string()))?;
-                figures.push((
-                    format!(
-                        "fig{}_errors_{}_d{}_{}.svg",
-                        6 + k,
-                        pair.activation.name(),
-                        pair.depth,
-                        hyper.name()
-                    ),
-                    svg,
-                ));
-            }
-        }
-    }
-    let best_base = baselines
-        .iter()
-        .zip(units.iter().filter(|u| matches!(u, Unit::Baseline(_))))
-        .filter_map(|(a, u)| a.metrics.map(|m| (m[0][0].mean + m[0][1].mean, u.id(), a.model.clone())))
-        .min_by(|a, b| a.0.total_cmp(&b.0));
-    if let (Some((_, id, name)), Some((_, pname, ptraj))) = (best_base, &best_pinn)
-        && let Some(bt) = load_traj(&id)?
-    {
-        let series = [Series { name: &name, record: &bt }, Series { name: pname, record: ptraj }];
-        figures.push(("fig4_path.svg".into(), path_figure(&path, &series)?));
-        figures.push(("fig5_states.svg".into(), states_figure(&path, &model, &series)?));
-    }
+    let figures = figures(&cfg, &units, &baselines, &runs, &trajectories)?;
     md += "\n## Figures\n\n";
     for (name, _) in &figures {
         md += &format!("- {name}\n");
@@ -368,6 +301,80 @@ pub fn build(dirs: &[PathBuf]) -> Result<Report, GridError> {
         "sweeps": sweeps.values().collect::<Vec<_>>(),
     });
     Ok(Report { markdown: md, csv, json, figures })
+}
+
+/// Figures 6-9 (every model's errors in the cells of each table pair and hyperparameter kind) and
+/// Figures 4 and 5 (the best PID-type and the best PINN flight), from the first seed's
+/// trajectories; each file is read once.
+fn figures(
+    cfg: &GridConfig,
+    units: &[Unit],
+    baselines: &[Aggregate],
+    runs: &BTreeMap<String, RunRecord>,
+    trajectories: &BTreeMap<String, PathBuf>,
+) -> Result<Vec<(String, String)>, GridError> {
+    let path = crate::trajectory::Path::new(&cfg.trajectory).map_err(crate::run::RunError::from)?;
+    let model = FlatModel::of(&Vehicle::paper());
+    let load = |id: &str| -> Result<Option<Trajectory>, GridError> {
+        let Some(f) = trajectories.get(id) else { return Ok(None) };
+        let text = std::fs::read_to_string(f)?;
+        read_trajectory_csv(&text, &f.display().to_string())
+            .map(Some)
+            .map_err(|e| GridError::Corrupt { file: f.clone(), message: e.to_string() })
+    };
+    let xy = |m: Option<crate::flight::Metrics>| m.map_or(f64::INFINITY, |m| m.axes[0].mae + m.axes[1].mae);
+    // The baselines' flights: (model, x + y MAE, trajectory).
+    let mut base = Vec::new();
+    for (u, agg) in units.iter().filter(|u| matches!(u, Unit::Baseline(_))).zip(baselines) {
+        if let Some(t) = load(&u.id())? {
+            let mae = agg.metrics.map_or(f64::INFINITY, |m| m[0][0].mean + m[0][1].mean);
+            base.push((agg.model.clone(), mae, t));
+        }
+    }
+    let mut figures = Vec::new();
+    let mut best_pinn: Option<(f64, String, Trajectory)> = None;
+    for &hyper in &cfg.grid.hyper {
+        for (k, pair) in TABLE_PAIRS.iter().enumerate() {
+            let mut pinns = Vec::new();
+            for &optimizer in &cfg.grid.optimizers {
+                let cell =
+                    Cell { activation: pair.activation.name().into(), depth: pair.depth, optimizer, hyper };
+                let id = Unit::Pinn { cell, seed: cfg.run.seed }.id();
+                if let Some(t) = load(&id)? {
+                    pinns.push((optimizer, xy(runs[&id].row.metrics), t));
+                }
+            }
+            if pinns.is_empty() {
+                continue;
+            }
+            let names: Vec<String> = pinns.iter().map(|p| format!("PINN ({})", p.0.label())).collect();
+            let series: Vec<Series> = base
+                .iter()
+                .map(|(n, _, t)| Series { name: n, record: t })
+                .chain(pinns.iter().zip(&names).map(|((_, _, t), n)| Series { name: n, record: t }))
+                .collect();
+            let name = format!(
+                "fig{}_errors_{}_d{}_{}.svg",
+                6 + k,
+                pair.activation.name(),
+                pair.depth,
+                hyper.name()
+            );
+            figures.push((name, errors_figure(&path, &model, &series)?));
+            for (optimizer, mae, t) in pinns {
+                if best_pinn.as_ref().is_none_or(|b| mae < b.0) {
+                    best_pinn = Some((mae, format!("PINN ({}), {}", optimizer.label(), hyper.name()), t));
+                }
+            }
+        }
+    }
+    let best_base = base.iter().min_by(|a, b| a.1.total_cmp(&b.1));
+    if let (Some((name, _, bt)), Some((_, pname, pt))) = (best_base, &best_pinn) {
+        let series = [Series { name, record: bt }, Series { name: pname, record: pt }];
+        figures.push(("fig4_path.svg".into(), path_figure(&path, &series)?));
+        figures.push(("fig5_states.svg".into(), states_figure(&path, &model, &series)?));
+    }
+    Ok(figures)
 }
 
 fn paper_row<'a>(paper: &'a [PaperRow], table: u8, model: &str) -> Option<&'a PaperRow> {

@@ -270,6 +270,22 @@ pub struct Training {
     pub seed: u64,
 }
 
+impl Training {
+    /// A tuned run of `[run]`: the optimizer's schedule ([`schedule`]), the lowest-loss weights,
+    /// `run.epochs` and `run.frac_order`.
+    pub fn tuned(optimizer: RunOptimizer, lr: f64, r: &RunConfig, seed: u64) -> Self {
+        Self {
+            optimizer,
+            lr,
+            frac_order: r.frac_order,
+            schedule: schedule(optimizer),
+            keep_best: true,
+            epochs: r.epochs,
+            seed,
+        }
+    }
+}
+
 /// The stability sweep's settings (the `sweep_*` fields of `[run]`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct SweepSettings {
@@ -454,15 +470,7 @@ pub fn run(
             continue;
         };
         progress(RunProgress::Phase(format!("training the PINN with {} at lr {lr:e}", kind.label())));
-        let training = Training {
-            optimizer: kind,
-            lr,
-            frac_order: r.frac_order,
-            schedule: schedule(kind),
-            keep_best: true,
-            epochs: r.epochs,
-            seed: r.seed,
-        };
+        let training = Training::tuned(kind, lr, r, r.seed);
         let mut row = bench.pinn(&popts, &training, &mut |epoch, loss| {
             progress(RunProgress::Epoch { epoch, total: r.epochs, loss })
         })?;
