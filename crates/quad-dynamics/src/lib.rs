@@ -33,8 +33,10 @@ pub mod mixer;
 pub mod params;
 pub mod plant;
 pub mod rotation;
+pub mod sensors;
 pub mod sim;
 pub mod state;
+pub mod turbulence;
 pub mod wind;
 
 pub use error::{DynamicsError, FieldError};
@@ -42,6 +44,8 @@ pub use integrate::{AnyIntegrator, DormandPrince, Euler, Integrator, IntegratorM
 pub use mixer::{MixOutput, Mixer};
 pub use params::{Layout, MotorModel, Vehicle};
 pub use plant::{Plant, Quadcopter, RotorCommand};
-pub use sim::{RotorSchedule, Sample, SimOptions, Trajectory, simulate};
+pub use sensors::{BaroFix, GnssFix, ImuSample, Measurement, PoseFix, SensorState, Sensors, SensorsConfig};
+pub use sim::{RotorSchedule, Sample, SimOptions, Tick, Trajectory, simulate, simulate_observed};
 pub use state::{QuadState, STATE_DIM, StateVector};
+pub use turbulence::{DrydenField, DrydenParams, DrydenScales, Severity};
 pub use wind::{Wind, WindConfig};

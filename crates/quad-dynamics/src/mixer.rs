@@ -10,6 +10,13 @@
 //! tau_z = c  sum -s_i w_i^2      (X layout: c (w1^2 - w2^2 + w3^2 - w4^2))
 //! ```
 //! The allocation matrix `A` of this map is inverted once at construction.
+//!
+//! The mixer of a vehicle with a centre-of-mass offset `o` (body FLU) and motor efficiencies
+//! `eta_i` uses the arms `(x_i - o_x, y_i - o_y)` from the centre of mass and the coefficients
+//! `eta_i b`, `eta_i c` of each motor. With the defaults (`o = 0`, `eta_i = 1`) the entries are
+//! computed by the same operations on the same numbers (`eta b = b`, `y - 0 = y` exactly), so
+//! the matrix and its inverse are the same bits as without these parameters. The plant builds
+//! its mixer from the vehicle it flies; controllers build theirs from their nominal vehicle.
 
 use nalgebra::{Matrix4, Vector4};
 
@@ -43,15 +50,19 @@ pub struct Mixer {
 impl Mixer {
     /// The mixer of a vehicle.
     pub fn new(vehicle: &Vehicle) -> Self {
-        let (b, c) = (vehicle.thrust_coeff, vehicle.drag_torque_coeff);
+        let o = &vehicle.com_offset_m;
         let mut a = Matrix4::zeros();
         for (i, m) in vehicle.motors.iter().enumerate() {
+            let eta = vehicle.motor_efficiency[i];
+            let (b, c) = (eta * vehicle.thrust_coeff, eta * vehicle.drag_torque_coeff);
             a[(0, i)] = b;
-            a[(1, i)] = b * m.position_m.y;
-            a[(2, i)] = -b * m.position_m.x;
+            a[(1, i)] = b * (m.position_m.y - o.y);
+            a[(2, i)] = -b * (m.position_m.x - o.x);
             a[(3, i)] = -c * m.spin;
         }
-        let inverse = a.try_inverse().expect("a quadcopter allocation matrix with b, c, d > 0 is invertible");
+        let inverse = a
+            .try_inverse()
+            .expect("a quadcopter allocation matrix with b, c, d, eta > 0 and |offset| < d is invertible");
         Self { allocation: a, inverse, w2_min: vehicle.speed_min.powi(2), w2_max: vehicle.speed_max.powi(2) }
     }
 
@@ -129,6 +140,52 @@ mod tests {
         // The front-left motor (1) lifts the left side (tau_x > 0) and the nose (tau_y < 0).
         let w = m.wrench(&[h + 10.0, h, h, h]);
         assert!(w[1] > 0.0 && w[2] < 0.0);
+    }
+
+    #[test]
+    fn default_mismatch_parameters_keep_the_matrix_bits() {
+        // The pre-extension formula, entry by entry: the same bits.
+        for v in vehicles() {
+            let (b, c) = (v.thrust_coeff, v.drag_torque_coeff);
+            let mut a = Matrix4::zeros();
+            for (i, m) in v.motors.iter().enumerate() {
+                a[(0, i)] = b;
+                a[(1, i)] = b * m.position_m.y;
+                a[(2, i)] = -b * m.position_m.x;
+                a[(3, i)] = -c * m.spin;
+            }
+            let mixer = Mixer::new(&v);
+            let bits = |m: &Matrix4<f64>| m.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(mixer.allocation()), bits(&a));
+            assert_eq!(bits(mixer.inverse()), bits(&a.try_inverse().unwrap()));
+        }
+    }
+
+    #[test]
+    fn offset_and_efficiency_enter_the_allocation() {
+        let mut v = Vehicle::paper();
+        v.com_offset_m = nalgebra::Vector3::new(0.01, -0.02, 0.005);
+        v.motor_efficiency = [0.9, 1.0, 1.1, 0.8];
+        v.validate().unwrap();
+        let m = Mixer::new(&v);
+        let w = [500.0, 510.0, 520.0, 530.0];
+        let wrench = m.wrench(&w);
+        let (mut t, mut tx, mut ty, mut tz) = (0.0, 0.0, 0.0, 0.0);
+        for ((wi, eta), motor) in w.iter().zip(&v.motor_efficiency).zip(&v.motors) {
+            let f = eta * v.thrust_coeff * wi * wi;
+            let r = motor.position_m - v.com_offset_m;
+            t += f;
+            tx += r.y * f;
+            ty -= r.x * f;
+            tz -= eta * v.drag_torque_coeff * motor.spin * wi * wi;
+        }
+        for (got, want) in wrench.iter().zip([t, tx, ty, tz]) {
+            assert_relative_eq!(*got, want, max_relative = 1e-12, epsilon = 1e-15);
+        }
+        let out = m.mix(&wrench);
+        for (got, want) in out.speeds.iter().zip(&w) {
+            assert_relative_eq!(*got, *want, max_relative = 1e-9);
+        }
     }
 
     #[test]

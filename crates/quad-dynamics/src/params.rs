@@ -1,23 +1,26 @@
 //! Vehicle parameters: the raw TOML form and the validated [`Vehicle`].
 //!
-//! A vehicle file has four sections; every number carries its unit in its name:
+//! A vehicle file has four sections (and an optional fifth); every number carries its unit in
+//! its name:
 //!
 //! ```toml
 //! name = "paper"
 //! mass_kg = 1.2
 //! gravity_m_s2 = 9.81
 //! inertia_kg_m2 = [0.0123, 0.0123, 0.0224]   # diagonal, body FLU axes
+//! com_offset_m = [0.0, 0.0, 0.0]  # optional: centre of mass from the geometric centre, body FLU
 //!
 //! [rotors]
 //! layout = "x"                  # "x" or "plus"
 //! motor_offset_m = 0.16         # x: motors at (+-d, +-d); plus: at distance d on the axes
-//! motor_height_m = 0.05         # geometry only: thrust is along body z, so it adds no torque
+//! motor_height_m = 0.05         # rotor plane above the centre: only the [aero] forces use it
 //! thrust_coeff = 1.076e-5       # b, N/(rad/s)^2
 //! drag_torque_coeff = 1.632e-7  # c, N m/(rad/s)^2
 //! rotor_inertia_kg_m2 = 2.7e-5  # Jp, for the gyroscopic torque
 //! gyroscopic = true
 //! speed_min_rad_s = 75.0
 //! speed_max_rad_s = 925.0
+//! efficiency = [1.0, 1.0, 1.0, 1.0]   # optional: motor i gives eta_i b w^2 and eta_i c w^2
 //!
 //! [motor]
 //! model = "second_order"        # "none", "first_order" or "second_order"
@@ -27,7 +30,15 @@
 //! [drag]
 //! model = "quadratic"           # "none" or "quadratic"
 //! coeff_n_per_m2_s2 = [0.1, 0.1, 0.1]   # per world axis, on velocity relative to the wind
+//!
+//! [aero]                        # optional, all zero by default (then the plant skips it)
+//! rotor_drag_coeff = 0.0        # k_h: in-plane rotor drag -k_h w_i v_perp,i, N/((m/s)(rad/s))
+//! induced_drag_coeff = 0.0      # k_z: axial rotor drag -k_z w_i v_z,i, N/((m/s)(rad/s))
 //! ```
+//!
+//! The centre-of-mass offset and the motor efficiencies exist to fly a plant that differs from
+//! the nominal vehicle its controllers were built for (model mismatch); with their defaults every
+//! number is the same, bit for bit, as without them.
 
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
@@ -82,10 +93,16 @@ pub struct RawRotors {
     pub gyroscopic: bool,
     pub speed_min_rad_s: f64,
     pub speed_max_rad_s: f64,
+    #[serde(default = "ones4")]
+    pub efficiency: [f64; 4],
 }
 
 fn yes() -> bool {
     true
+}
+
+fn ones4() -> [f64; 4] {
+    [1.0; 4]
 }
 
 /// The `[motor]` section as written in TOML.
@@ -114,6 +131,17 @@ pub struct RawDrag {
     pub coeff_n_per_m2_s2: [f64; 3],
 }
 
+/// The optional `[aero]` section as written in TOML (rotor drag once the air moves).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+#[allow(missing_docs)]
+pub struct RawAero {
+    #[serde(default)]
+    pub rotor_drag_coeff: f64,
+    #[serde(default)]
+    pub induced_drag_coeff: f64,
+}
+
 /// A vehicle file as written in TOML, before validation.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -124,9 +152,13 @@ pub struct RawVehicle {
     pub mass_kg: f64,
     pub gravity_m_s2: f64,
     pub inertia_kg_m2: [f64; 3],
+    #[serde(default)]
+    pub com_offset_m: [f64; 3],
     pub rotors: RawRotors,
     pub motor: RawMotor,
     pub drag: RawDrag,
+    #[serde(default)]
+    pub aero: RawAero,
 }
 
 /// Validated motor dynamics.
@@ -177,7 +209,8 @@ pub struct Vehicle {
     pub layout: Layout,
     /// Motor offset from the file, m.
     pub motor_offset_m: f64,
-    /// Motor height (geometry only), m.
+    /// Height of the rotor plane above the geometric centre, m (the moment arm of the `[aero]`
+    /// rotor forces; the thrust, along body z, takes no torque from it).
     pub motor_height_m: f64,
     /// Thrust coefficient b: thrust = b w^2, N/(rad/s)^2.
     pub thrust_coeff: f64,
@@ -195,6 +228,17 @@ pub struct Vehicle {
     pub motor: MotorModel,
     /// Quadratic drag coefficients per world axis, N/(m/s)^2 (zero when drag is off).
     pub drag_coeff: Vector3<f64>,
+    /// Centre of mass minus geometric centre, body FLU, m: the motors act at
+    /// `position_m - com_offset_m` from the centre of mass (inertia unchanged). Default zero.
+    pub com_offset_m: Vector3<f64>,
+    /// Per-motor efficiency `eta_i`: motor i gives thrust `eta_i b w_i^2` and drag torque
+    /// `eta_i c w_i^2`. Default 1.
+    pub motor_efficiency: [f64; 4],
+    /// In-plane rotor drag (H-force, blade flapping) `k_h`: rotor i feels
+    /// `-k_h w_i (v_x, v_y)_i` on its air-relative velocity in body axes, N/((m/s)(rad/s)).
+    pub rotor_drag_coeff: f64,
+    /// Axial (induced) rotor drag `k_z`: `-k_z w_i v_z,i`, N/((m/s)(rad/s)).
+    pub induced_drag_coeff: f64,
 }
 
 /// The paper's vehicle (the public Quadcopter_SimCon parameters), as TOML.
@@ -220,6 +264,11 @@ impl Vehicle {
     /// The rotor speed at which four equal rotors carry the weight: `sqrt(m g / (4 b))`.
     pub fn hover_speed(&self) -> f64 {
         (self.mass_kg * self.gravity / (4.0 * self.thrust_coeff)).sqrt()
+    }
+
+    /// Whether the `[aero]` rotor forces are on (either coefficient non-zero).
+    pub fn has_rotor_aero(&self) -> bool {
+        self.rotor_drag_coeff != 0.0 || self.induced_drag_coeff != 0.0
     }
 
     /// Re-checks every field, reporting every invalid one.
@@ -254,6 +303,28 @@ impl Vehicle {
         for i in 0..3 {
             v.non_negative(&format!("drag.coeff_n_per_m2_s2[{i}]"), self.drag_coeff[i]);
         }
+        for i in 0..3 {
+            v.finite(&format!("com_offset_m[{i}]"), self.com_offset_m[i]);
+        }
+        let offset = self.com_offset_m.norm();
+        if offset.is_finite() {
+            v.check(
+                offset < self.motor_offset_m,
+                "com_offset_m",
+                format!("{:?} (norm {offset})", self.com_offset_m.as_slice()),
+                format!("norm < rotors.motor_offset_m ({})", self.motor_offset_m),
+            );
+        }
+        for (i, &eta) in self.motor_efficiency.iter().enumerate() {
+            v.check(
+                eta.is_finite() && eta > 0.0 && eta <= 1.5,
+                &format!("rotors.efficiency[{i}]"),
+                eta,
+                "a number in (0, 1.5]",
+            );
+        }
+        v.non_negative("aero.rotor_drag_coeff", self.rotor_drag_coeff);
+        v.non_negative("aero.induced_drag_coeff", self.induced_drag_coeff);
         v.finish()
     }
 
@@ -304,6 +375,10 @@ impl TryFrom<RawVehicle> for Vehicle {
             speed_max: r.speed_max_rad_s,
             motor,
             drag_coeff,
+            com_offset_m: Vector3::from(raw.com_offset_m),
+            motor_efficiency: r.efficiency,
+            rotor_drag_coeff: raw.aero.rotor_drag_coeff,
+            induced_drag_coeff: raw.aero.induced_drag_coeff,
         };
         vehicle.validate()?;
         Ok(vehicle)

@@ -14,6 +14,18 @@
 //! to the rotor speed limits, and `-omega x h_r` the gyroscopic torque of the spinning rotors
 //! (`s_i = +1` counter-clockwise seen from above). The reaction torque `Jp sum s_i w_i'` of the
 //! rotors' acceleration is neglected, as in the paper and the reference simulator.
+//!
+//! The position is that of the centre of mass; with a centre-of-mass offset the mixer's arms are
+//! measured from it (see [`crate::mixer`]). With the `[aero]` coefficients non-zero, each rotor
+//! also feels a drag on its air-relative velocity in body axes
+//! `v_i = R^T (v - v_wind) + omega x r_i` (`r_i` the rotor hub from the centre of mass, at the
+//! motor height):
+//!
+//! ```text
+//! F_i = -w_i (k_h v_i,x, k_h v_i,y, k_z v_i,z)      v' += R (sum F_i) / m,   tau += sum r_i x F_i
+//! ```
+//! With both coefficients zero this is skipped entirely, so the plant is bit-identical to one
+//! without it.
 
 use nalgebra::{Vector3, Vector4};
 
@@ -48,6 +60,8 @@ pub struct Quadcopter {
     vehicle: Vehicle,
     mixer: Mixer,
     inertia_inv: Vector3<f64>,
+    /// Rotor hubs from the centre of mass, body FLU, m.
+    rotor_arms: [Vector3<f64>; 4],
 }
 
 impl Quadcopter {
@@ -55,7 +69,38 @@ impl Quadcopter {
     pub fn new(vehicle: Vehicle) -> Self {
         let mixer = Mixer::new(&vehicle);
         let inertia_inv = vehicle.inertia.map(|j| 1.0 / j);
-        Self { vehicle, mixer, inertia_inv }
+        let rotor_arms = std::array::from_fn(|i| {
+            vehicle.motors[i].position_m + Vector3::new(0.0, 0.0, vehicle.motor_height_m)
+                - vehicle.com_offset_m
+        });
+        Self { vehicle, mixer, inertia_inv, rotor_arms }
+    }
+
+    /// The rotor hubs (centres of the rotor planes) from the centre of mass, body FLU, m:
+    /// `position_m + motor_height_m e3 - com_offset_m`.
+    pub fn rotor_arms(&self) -> &[Vector3<f64>; 4] {
+        &self.rotor_arms
+    }
+
+    /// The `[aero]` rotor drag: total force and moment about the centre of mass, body FLU, for the
+    /// body's air-relative velocity `v_air_body = R^T (v - v_wind)`, body rates `omega` and rotor
+    /// speeds `speeds`. Rotor i feels `F_i = -w_i (k_h v_i,x, k_h v_i,y, k_z v_i,z)` with
+    /// `v_i = v_air_body + omega x r_i`; the moment is `sum r_i x F_i`.
+    pub fn rotor_aero(
+        &self,
+        v_air_body: &Vector3<f64>,
+        omega: &Vector3<f64>,
+        speeds: &RotorCommand,
+    ) -> (Vector3<f64>, Vector3<f64>) {
+        let (kh, kz) = (self.vehicle.rotor_drag_coeff, self.vehicle.induced_drag_coeff);
+        let (mut force, mut moment) = (Vector3::zeros(), Vector3::zeros());
+        for (arm, &w) in self.rotor_arms.iter().zip(speeds) {
+            let vi = v_air_body + omega.cross(arm);
+            let fi = Vector3::new(-kh * w * vi.x, -kh * w * vi.y, -kz * w * vi.z);
+            force += fi;
+            moment += arm.cross(&fi);
+        }
+        (force, moment)
     }
 
     /// The vehicle parameters.
@@ -113,7 +158,7 @@ impl Plant for Quadcopter {
         let r = rotation_matrix(&euler);
 
         let v_rel = v - wind.velocity(t);
-        let accel = r.column(2) * (thrust / veh.mass_kg) - Vector3::new(0.0, 0.0, veh.gravity)
+        let mut accel = r.column(2) * (thrust / veh.mass_kg) - Vector3::new(0.0, 0.0, veh.gravity)
             + self.drag_force(&v_rel) / veh.mass_kg;
         let euler_dot = euler_rates_matrix(&euler) * omega;
 
@@ -122,6 +167,11 @@ impl Plant for Quadcopter {
         if veh.gyroscopic {
             let spin: f64 = veh.motors.iter().zip(&w).map(|(m, wi)| m.spin * wi).sum();
             net -= omega.cross(&Vector3::new(0.0, 0.0, veh.rotor_inertia * spin));
+        }
+        if veh.has_rotor_aero() {
+            let (force, moment) = self.rotor_aero(&(r.transpose() * v_rel), &omega, &w);
+            accel += r * force / veh.mass_kg;
+            net += moment;
         }
         let omega_dot = self.inertia_inv.component_mul(&net);
 

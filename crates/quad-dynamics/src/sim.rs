@@ -108,6 +108,49 @@ where
     I: Integrator,
     F: FnMut(f64, &StateVector) -> RotorCommand,
 {
+    simulate_observed(plant, integrator, wind, x0, opts, |tick| controller(tick.t, tick.state))
+}
+
+/// What the controller's side of the loop can see at a tick: the time, the true state and, on
+/// demand, the true state derivative under the command acting on the plant just before this tick
+/// (for sensors: an accelerometer reads the acceleration, a gyro the rates).
+#[derive(Debug, Clone, Copy)]
+pub struct Tick<'a> {
+    /// Time, s.
+    pub t: f64,
+    /// True plant state at `t`.
+    pub state: &'a StateVector,
+    plant: &'a Quadcopter,
+    wind: &'a Wind,
+    acting: &'a RotorCommand,
+}
+
+impl Tick<'_> {
+    /// The true state derivative at `t` under the command acting just before the tick.
+    pub fn derivative(&self) -> StateVector {
+        self.plant.deriv(self.t, self.state, self.acting, self.wind)
+    }
+
+    /// The rotor command acting on the plant just before this tick, rad/s.
+    pub fn acting_command(&self) -> &RotorCommand {
+        self.acting
+    }
+}
+
+/// As [`simulate`], with the controller given a [`Tick`] (the state derivative on demand, for
+/// sensor models). `simulate` is this with `|tick| controller(tick.t, tick.state)`.
+pub fn simulate_observed<I, F>(
+    plant: &Quadcopter,
+    integrator: &I,
+    wind: &Wind,
+    x0: &StateVector,
+    opts: &SimOptions,
+    mut controller: F,
+) -> Result<Trajectory, DynamicsError>
+where
+    I: Integrator,
+    F: FnMut(&Tick<'_>) -> RotorCommand,
+{
     opts.validate()?;
     let n = opts.ticks();
     let mut x = *x0;
@@ -118,7 +161,7 @@ where
 
     for k in 0..=n {
         let t = opts.tick_time(k);
-        let command = controller(t, &x);
+        let command = controller(&Tick { t, state: &x, plant, wind, acting: &active });
         pending.push_back((t + opts.latency_s, command));
         // Commands due now take effect before the state is recorded.
         while let Some(&(ta, c)) = pending.front() {

@@ -2,6 +2,10 @@
 //!
 //! Random gusts are a sum of sinusoids whose frequencies and phases are drawn once, at
 //! construction, from a seeded ChaCha8 generator: the same seed gives the same wind everywhere.
+//! Dryden turbulence (MIL-F-8785C) is a seeded realisation generated once on a uniform grid and
+//! interpolated in time (see [`crate::turbulence`]).
+
+use std::sync::Arc;
 
 use nalgebra::Vector3;
 use rand::{RngExt, SeedableRng};
@@ -9,8 +13,11 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{DynamicsError, Validator};
+use crate::turbulence::{
+    self, DEFAULT_ALTITUDE_M, DEFAULT_DURATION_S, DEFAULT_SAMPLE_S, DrydenField, DrydenParams, Severity,
+};
 
-/// Wind as written in a config (`kind = "none" | "constant" | "sinusoidal" | "gusts"`).
+/// Wind as written in a config (`kind = "none" | "constant" | "sinusoidal" | "gusts" | "dryden"`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum WindConfig {
@@ -50,6 +57,46 @@ pub enum WindConfig {
         /// Seed of the generator.
         seed: u64,
     },
+    /// Dryden turbulence (MIL-F-8785C low-altitude model) along the mean-wind axes, plus a mean
+    /// wind. Exactly one of `severity` and `wind_speed_6m_m_s` sets the intensities.
+    Dryden {
+        /// `"light"`, `"moderate"` or `"severe"` (15, 30, 45 kt at 6 m).
+        #[serde(default)]
+        severity: Option<Severity>,
+        /// Wind speed at 6 m (20 ft), m/s, instead of a severity.
+        #[serde(default)]
+        wind_speed_6m_m_s: Option<f64>,
+        /// Altitude, m (default 1.5; evaluated at no less than 10 ft = 3.048 m).
+        #[serde(default = "default_altitude")]
+        altitude_m: f64,
+        /// Airspeed carrying the turbulence, m/s (default: the wind speed at 6 m).
+        #[serde(default)]
+        airspeed_m_s: Option<f64>,
+        /// Mean wind, world ENU, m/s (default zero).
+        #[serde(default)]
+        mean_m_s: [f64; 3],
+        /// Length of the realisation, s (default 60; held at the last sample beyond).
+        #[serde(default = "default_duration")]
+        duration_s: f64,
+        /// Sample interval of the realisation, s (default 5e-3).
+        #[serde(default = "default_sample")]
+        sample_s: f64,
+        /// Seed of the generator (default 0).
+        #[serde(default)]
+        seed: u64,
+    },
+}
+
+fn default_altitude() -> f64 {
+    DEFAULT_ALTITUDE_M
+}
+
+fn default_duration() -> f64 {
+    DEFAULT_DURATION_S
+}
+
+fn default_sample() -> f64 {
+    DEFAULT_SAMPLE_S
 }
 
 /// A validated wind field.
@@ -78,6 +125,8 @@ pub enum Wind {
         /// Components per axis.
         axes: Box<[Vec<GustComponent>; 3]>,
     },
+    /// Dryden turbulence plus its mean wind (shared: cloning the wind does not copy the samples).
+    Dryden(Arc<DrydenField>),
 }
 
 /// A sinusoid of a gust field: `amplitude sin(omega t + phase)`.
@@ -92,6 +141,12 @@ pub struct GustComponent {
 }
 
 impl Wind {
+    /// A Dryden turbulence field over `[0, duration_s]` from `seed` (validated; see
+    /// [`DrydenField::generate`]).
+    pub fn dryden(params: &DrydenParams, seed: u64, duration_s: f64) -> Result<Self, DynamicsError> {
+        Ok(Wind::Dryden(Arc::new(DrydenField::generate(params, seed, duration_s)?)))
+    }
+
     /// Wind velocity at time `t`, world ENU, m/s.
     pub fn velocity(&self, t: f64) -> Vector3<f64> {
         match self {
@@ -107,6 +162,7 @@ impl Wind {
                 }
                 v
             }
+            Wind::Dryden(field) => field.velocity(t),
         }
     }
 }
@@ -166,6 +222,53 @@ impl TryFrom<WindConfig> for Wind {
                         .collect()
                 }));
                 Wind::Gusts { mean: mean_m_s.into(), axes }
+            }
+            WindConfig::Dryden {
+                severity,
+                wind_speed_6m_m_s,
+                altitude_m,
+                airspeed_m_s,
+                mean_m_s,
+                duration_s,
+                sample_s,
+                seed,
+            } => {
+                let speed = match (severity, wind_speed_6m_m_s) {
+                    (Some(s), None) => s.wind_speed_6m_m_s(),
+                    (None, Some(w)) => w,
+                    (s, w) => {
+                        let found = match (s, w) {
+                            (Some(s), Some(w)) => format!(
+                                "{} and wind.wind_speed_6m_m_s = {w}",
+                                format!("{s:?}").to_lowercase()
+                            ),
+                            _ => "missing (and so is wind.wind_speed_6m_m_s)".to_string(),
+                        };
+                        v.check(
+                            false,
+                            "wind.severity",
+                            found,
+                            "exactly one of wind.severity (\"light\", \"moderate\", \"severe\") and \
+                             wind.wind_speed_6m_m_s",
+                        );
+                        w.unwrap_or(1.0)
+                    }
+                };
+                let params = DrydenParams {
+                    wind_speed_6m_m_s: speed,
+                    altitude_m,
+                    airspeed_m_s: airspeed_m_s.unwrap_or(speed),
+                    mean_m_s: mean_m_s.into(),
+                    sample_s,
+                };
+                if let Err(DynamicsError::InvalidParams(errors)) = params.validate() {
+                    for e in errors {
+                        v.check(false, &e.name, e.value, e.expected);
+                    }
+                }
+                turbulence::check_duration(&mut v, duration_s, sample_s);
+                std::mem::take(&mut v).finish()?;
+                Wind::dryden(&params, seed, duration_s)?
             }
         };
         v.finish()?;
