@@ -1,0 +1,66 @@
+//! EKF speed: one predict (IMU mechanisation and covariance propagation), one motion-capture
+//! update (6-dimensional) and one GNSS update (6-dimensional), each from a settled filter.
+//!
+//! Run: `cargo bench -p estimator --bench ekf` (criterion prints the time per call).
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use estimator::{Ekf, EkfConfig, Estimator, InitialBelief};
+use nalgebra::{UnitQuaternion, Vector3};
+use quad_dynamics::sensors::{GnssFix, ImuSample, Measurement, PoseFix};
+use std::hint::black_box;
+
+fn imu(t: f64) -> ImuSample {
+    ImuSample { t, specific_force: Vector3::new(0.3, -0.2, 9.9), angular_rate: Vector3::new(0.1, -0.05, 0.3) }
+}
+
+fn ekf(c: &mut Criterion) {
+    let ekf = Ekf::new(EkfConfig::default()).expect("default config is valid");
+    let mut st = ekf.init(&InitialBelief::at_rest(0.0, Vector3::new(0.0, 0.0, 1.0), 0.2));
+    // Settle: two seconds of IMU at 200 Hz with mocap at 100 Hz.
+    for k in 0..400 {
+        let t = k as f64 * 0.005;
+        ekf.predict(&mut st, &imu(t));
+        if k % 2 == 0 {
+            let fix = PoseFix { t, position: st.nominal().position, attitude: st.nominal().attitude };
+            ekf.correct(&mut st, &Measurement::Pose(fix));
+        }
+    }
+    let t0 = st.t();
+    let pose = Measurement::Pose(PoseFix {
+        t: t0,
+        position: st.nominal().position + Vector3::new(1e-3, -2e-3, 1e-3),
+        attitude: st.nominal().attitude * UnitQuaternion::from_scaled_axis(Vector3::new(1e-3, 0.0, -1e-3)),
+    });
+    let gnss = Measurement::Gnss(GnssFix {
+        t: t0,
+        position: st.nominal().position + Vector3::new(0.2, -0.1, 0.3),
+        velocity: st.nominal().velocity + Vector3::new(0.05, 0.0, -0.05),
+    });
+
+    let mut g = c.benchmark_group("ekf");
+    g.bench_function("predict", |b| {
+        b.iter_batched_ref(
+            || st.clone(),
+            |s| ekf.predict(s, black_box(&imu(t0 + 0.005))),
+            criterion::BatchSize::SmallInput,
+        )
+    });
+    g.bench_function("mocap_update", |b| {
+        b.iter_batched_ref(
+            || st.clone(),
+            |s| ekf.correct(s, black_box(&pose)),
+            criterion::BatchSize::SmallInput,
+        )
+    });
+    g.bench_function("gnss_update", |b| {
+        b.iter_batched_ref(
+            || st.clone(),
+            |s| ekf.correct(s, black_box(&gnss)),
+            criterion::BatchSize::SmallInput,
+        )
+    });
+    g.finish();
+}
+
+criterion_group!(benches, ekf);
+criterion_main!(benches);

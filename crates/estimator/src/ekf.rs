@@ -1,0 +1,382 @@
+//! The error-state (multiplicative) extended Kalman filter: 15 error states
+//! `(dp, dv, dtheta, db_a, db_g)` around the nominal state `(p, v, q, b_a, b_g)`.
+//!
+//! See docs/estimator.md for the equations; [`crate::nominal`] has the mechanisation and its
+//! Jacobian.
+
+use nalgebra::{Matrix3, SMatrix, SVector, UnitQuaternion, Vector3};
+use quad_dynamics::sensors::{BaroFix, GnssFix, ImuSample, Measurement, PoseFix};
+
+use crate::Estimator;
+use crate::chi2::chi_square_quantile;
+use crate::config::EkfConfig;
+use crate::error::EstimatorError;
+use crate::estimate::{Correction, Estimate, InitialBelief};
+use crate::nominal::{
+    ERROR_DIM, ErrorMatrix, ErrorVector, ImuInput, Nominal, err, log_so3, mechanise, skew, transition,
+};
+
+/// The largest fix dimension (motion capture and GNSS: 6).
+const MAX_FIX_DIM: usize = 6;
+
+/// A validated error-state EKF (immutable parameters; the running filter is an [`EkfState`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Ekf {
+    config: EkfConfig,
+    /// Squared densities and walks.
+    accel_psd: f64,
+    gyro_psd: f64,
+    accel_walk_psd: f64,
+    gyro_walk_psd: f64,
+    /// Measurement variances.
+    mocap_pos_var: f64,
+    mocap_att_var: f64,
+    gnss_pos_var: f64,
+    gnss_vel_var: f64,
+    baro_var: f64,
+    /// The gate thresholds by fix dimension (index = dimension), `+inf` without a gate.
+    gate: [f64; MAX_FIX_DIM + 1],
+}
+
+/// The running filter: time, nominal state, error covariance and the held IMU sample.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EkfState {
+    t: f64,
+    nominal: Nominal,
+    covariance: ErrorMatrix,
+    held: Option<ImuSample>,
+    last_dt: f64,
+}
+
+impl EkfState {
+    /// Time of the state, s.
+    pub fn t(&self) -> f64 {
+        self.t
+    }
+
+    /// The nominal state (the estimate).
+    pub fn nominal(&self) -> &Nominal {
+        &self.nominal
+    }
+
+    /// The 15 x 15 error-state covariance, blocks as in [`crate::nominal::err`].
+    pub fn covariance(&self) -> &ErrorMatrix {
+        &self.covariance
+    }
+
+    /// The IMU sample held over the next interval (the last one given to `predict`).
+    pub fn held_imu(&self) -> Option<&ImuSample> {
+        self.held.as_ref()
+    }
+
+    /// The normalised estimation error squared of a true state, `e^T P^-1 e` with
+    /// `e = truth (-) nominal` over the error blocks `[from, from + n)` (for example `(0, 9)` for
+    /// position, velocity and attitude, `(0, 15)` for everything). `None` if that block of the
+    /// covariance is not positive definite.
+    pub fn nees(&self, truth: &Nominal, from: usize, n: usize) -> Option<f64> {
+        let e = truth.boxminus(&self.nominal);
+        let e = e.rows(from, n).into_owned();
+        let p = self.covariance.view((from, from), (n, n)).into_owned();
+        let chol = p.cholesky()?;
+        Some(e.dot(&chol.solve(&e)))
+    }
+}
+
+impl TryFrom<EkfConfig> for Ekf {
+    type Error = EstimatorError;
+
+    fn try_from(config: EkfConfig) -> Result<Self, Self::Error> {
+        Ekf::new(config)
+    }
+}
+
+impl Ekf {
+    /// Validates `config` (see [`EkfConfig::validate`]).
+    pub fn new(config: EkfConfig) -> Result<Self, EstimatorError> {
+        config.validate()?;
+        let mut gate = [f64::INFINITY; MAX_FIX_DIM + 1];
+        if let Some(p) = config.innovation_gate_probability {
+            for (dim, g) in gate.iter_mut().enumerate().skip(1) {
+                *g = chi_square_quantile(p, dim as f64);
+            }
+        }
+        let sq = |x: f64| x * x;
+        Ok(Self {
+            accel_psd: sq(config.accel_noise_density_m_s2_per_sqrt_hz),
+            gyro_psd: sq(config.gyro_noise_density_rad_s_per_sqrt_hz),
+            accel_walk_psd: sq(config.accel_bias_random_walk_m_s3_per_sqrt_hz),
+            gyro_walk_psd: sq(config.gyro_bias_random_walk_rad_s2_per_sqrt_hz),
+            mocap_pos_var: sq(config.mocap_position_sigma_m),
+            mocap_att_var: sq(config.mocap_attitude_sigma_rad),
+            gnss_pos_var: sq(config.gnss_position_sigma_m),
+            gnss_vel_var: sq(config.gnss_velocity_sigma_m_s),
+            baro_var: sq(config.baro_sigma_m),
+            gate,
+            config,
+        })
+    }
+
+    /// The validated config (to record beside results).
+    pub fn config(&self) -> &EkfConfig {
+        &self.config
+    }
+
+    /// The NIS threshold of the gate for a fix of dimension `dim` (`+inf` without a gate).
+    pub fn gate_threshold(&self, dim: usize) -> f64 {
+        self.gate.get(dim).copied().unwrap_or(f64::INFINITY)
+    }
+
+    /// The initial covariance: diagonal, from the config's `init_*_sigma` fields.
+    pub fn initial_covariance(&self) -> ErrorMatrix {
+        let c = &self.config;
+        let mut d = ErrorVector::zeros();
+        let sigmas = [
+            c.init_position_sigma_m,
+            c.init_velocity_sigma_m_s,
+            c.init_attitude_sigma_rad,
+            c.init_accel_bias_sigma_m_s2,
+            c.init_gyro_bias_sigma_rad_s,
+        ];
+        for (k, s) in sigmas.iter().enumerate() {
+            for i in 0..3 {
+                d[3 * k + i] = s * s;
+            }
+        }
+        ErrorMatrix::from_diagonal(&d)
+    }
+
+    /// The discrete process noise over `dt` (the white IMU noise of the held sample through the
+    /// input Jacobian, and the bias random walks):
+    ///
+    /// ```text
+    /// Q_pp = N_a^2 dt^3 / 4 I    Q_pv = N_a^2 dt^2 / 2 I    Q_vv = N_a^2 dt I
+    /// Q_θθ = N_g^2 dt Jr Jr^T    (Jr = Jr(omega dt))
+    /// Q_ba = W_a^2 dt I          Q_bg = W_g^2 dt I
+    /// ```
+    /// (one sample's white noise has the variance `N^2 / dt`; held over `dt` it enters `v` as
+    /// `R n dt`, `p` as `R n dt^2 / 2` and `theta` as `-Jr n dt`).
+    pub fn process_noise(&self, omega_dt: &Vector3<f64>, dt: f64) -> ErrorMatrix {
+        let mut q = ErrorMatrix::zeros();
+        let i3 = Matrix3::identity();
+        let a = self.accel_psd;
+        q.fixed_view_mut::<3, 3>(err::POS, err::POS).copy_from(&(i3 * (a * dt * dt * dt / 4.0)));
+        q.fixed_view_mut::<3, 3>(err::POS, err::VEL).copy_from(&(i3 * (a * dt * dt / 2.0)));
+        q.fixed_view_mut::<3, 3>(err::VEL, err::POS).copy_from(&(i3 * (a * dt * dt / 2.0)));
+        q.fixed_view_mut::<3, 3>(err::VEL, err::VEL).copy_from(&(i3 * (a * dt)));
+        let jr = crate::nominal::right_jacobian(omega_dt);
+        q.fixed_view_mut::<3, 3>(err::ATT, err::ATT).copy_from(&(jr * jr.transpose() * (self.gyro_psd * dt)));
+        q.fixed_view_mut::<3, 3>(err::BA, err::BA).copy_from(&(i3 * (self.accel_walk_psd * dt)));
+        q.fixed_view_mut::<3, 3>(err::BG, err::BG).copy_from(&(i3 * (self.gyro_walk_psd * dt)));
+        q
+    }
+
+    /// The filter state of a belief with an explicit covariance (for example a saved one).
+    pub fn init_with_covariance(&self, belief: &InitialBelief, covariance: ErrorMatrix) -> EkfState {
+        EkfState {
+            t: belief.t,
+            nominal: Nominal {
+                position: belief.position,
+                velocity: belief.velocity,
+                attitude: belief.attitude,
+                accel_bias: belief.accel_bias,
+                gyro_bias: belief.gyro_bias,
+            },
+            covariance,
+            held: None,
+            last_dt: 0.0,
+        }
+    }
+
+    /// Motion capture: position and attitude, 6-dimensional.
+    fn correct_pose(&self, st: &mut EkfState, m: &PoseFix) -> Correction {
+        let mut r = SVector::<f64, 6>::zeros();
+        r.fixed_rows_mut::<3>(0).copy_from(&(m.position - st.nominal.position));
+        r.fixed_rows_mut::<3>(3).copy_from(&log_so3(&(st.nominal.attitude.inverse() * m.attitude)));
+        let mut h = SMatrix::<f64, 6, ERROR_DIM>::zeros();
+        h.fixed_view_mut::<3, 3>(0, err::POS).fill_with_identity();
+        h.fixed_view_mut::<3, 3>(3, err::ATT).fill_with_identity();
+        let v = SVector::<f64, 6>::new(
+            self.mocap_pos_var,
+            self.mocap_pos_var,
+            self.mocap_pos_var,
+            self.mocap_att_var,
+            self.mocap_att_var,
+            self.mocap_att_var,
+        );
+        self.update(st, &r, &h, &v)
+    }
+
+    /// GNSS: position and velocity, 6-dimensional.
+    fn correct_gnss(&self, st: &mut EkfState, m: &GnssFix) -> Correction {
+        let mut r = SVector::<f64, 6>::zeros();
+        r.fixed_rows_mut::<3>(0).copy_from(&(m.position - st.nominal.position));
+        r.fixed_rows_mut::<3>(3).copy_from(&(m.velocity - st.nominal.velocity));
+        let mut h = SMatrix::<f64, 6, ERROR_DIM>::zeros();
+        h.fixed_view_mut::<3, 3>(0, err::POS).fill_with_identity();
+        h.fixed_view_mut::<3, 3>(3, err::VEL).fill_with_identity();
+        let (p, w) = (self.gnss_pos_var, self.gnss_vel_var);
+        self.update(st, &r, &h, &SVector::<f64, 6>::new(p, p, p, w, w, w))
+    }
+
+    /// Barometer: world z, 1-dimensional.
+    fn correct_baro(&self, st: &mut EkfState, m: &BaroFix) -> Correction {
+        let r = SVector::<f64, 1>::new(m.altitude - st.nominal.position.z);
+        let mut h = SMatrix::<f64, 1, ERROR_DIM>::zeros();
+        h[(0, err::POS + 2)] = 1.0;
+        self.update(st, &r, &h, &SVector::<f64, 1>::new(self.baro_var))
+    }
+
+    /// The Kalman update of a linearised fix `r = H dx + n`, `n ~ N(0, diag(noise_var))`:
+    /// `S = H P H^T + R`, `K = P H^T S^-1`, `dx = K r`, Joseph form
+    /// `P = (I - K H) P (I - K H)^T + K R K^T`, symmetrised, then the error is injected into the
+    /// nominal state and reset ([`Ekf::inject`]).
+    fn update<const M: usize>(
+        &self,
+        st: &mut EkfState,
+        r: &SVector<f64, M>,
+        h: &SMatrix<f64, M, ERROR_DIM>,
+        noise_var: &SVector<f64, M>,
+    ) -> Correction {
+        if r.iter().any(|x| !x.is_finite()) {
+            return Correction::Unusable { dim: M };
+        }
+        let p = &st.covariance;
+        let pht: SMatrix<f64, ERROR_DIM, M> = p * h.transpose();
+        let mut s: SMatrix<f64, M, M> = h * pht;
+        for i in 0..M {
+            s[(i, i)] += noise_var[i];
+        }
+        let Some(chol) = s.cholesky() else {
+            return Correction::Unusable { dim: M };
+        };
+        let nis = r.dot(&chol.solve(r));
+        if !nis.is_finite() {
+            return Correction::Unusable { dim: M };
+        }
+        let threshold = self.gate_threshold(M);
+        if nis > threshold {
+            return Correction::Rejected { nis, dim: M, threshold };
+        }
+        // K^T = S^-1 (P H^T)^T, S symmetric.
+        let k: SMatrix<f64, ERROR_DIM, M> = chol.solve(&pht.transpose()).transpose();
+        let dx: ErrorVector = k * r;
+        let i_kh = ErrorMatrix::identity() - k * h;
+        let k_r = SMatrix::<f64, ERROR_DIM, M>::from_fn(|i, j| k[(i, j)] * noise_var[j]);
+        let mut pn = i_kh * p * i_kh.transpose() + k_r * k.transpose();
+        symmetrise(&mut pn);
+        st.covariance = pn;
+        Self::inject(st, &dx);
+        Correction::Accepted { nis, dim: M }
+    }
+
+    /// Injects the estimated error into the nominal state, `x = x (+) dx` (attitude
+    /// `q Exp(dtheta)`), and resets the error to zero with the reset Jacobian
+    /// `G = blockdiag(I, I, I - [dtheta / 2]x, I, I)`: `P = G P G^T`.
+    fn inject(st: &mut EkfState, dx: &ErrorVector) {
+        let mut nominal = st.nominal.boxplus(dx);
+        nominal.attitude.renormalize_fast();
+        st.nominal = nominal;
+        let g = Matrix3::identity() - skew(&(dx.fixed_rows::<3>(err::ATT) * 0.5));
+        let p = &mut st.covariance;
+        let rows = g * p.fixed_rows::<3>(err::ATT);
+        p.fixed_rows_mut::<3>(err::ATT).copy_from(&rows);
+        let cols = p.fixed_columns::<3>(err::ATT) * g.transpose();
+        p.fixed_columns_mut::<3>(err::ATT).copy_from(&cols);
+        symmetrise(p);
+    }
+}
+
+/// `P = (P + P^T) / 2`, in place.
+fn symmetrise(p: &mut ErrorMatrix) {
+    for i in 0..ERROR_DIM {
+        for j in (i + 1)..ERROR_DIM {
+            let m = 0.5 * (p[(i, j)] + p[(j, i)]);
+            p[(i, j)] = m;
+            p[(j, i)] = m;
+        }
+    }
+}
+
+impl Estimator for Ekf {
+    type State = EkfState;
+
+    /// The belief with the diagonal covariance of the config's initial sigmas.
+    fn init(&self, belief: &InitialBelief) -> EkfState {
+        self.init_with_covariance(belief, self.initial_covariance())
+    }
+
+    /// Propagates from the state's time to `imu.t` holding the **previous** sample (zero-order
+    /// hold, causal): the interval `[t, imu.t)` is integrated with the sample taken at `t`, then
+    /// `imu` is held for the next interval. The first call (no held sample) only sets the time to
+    /// `imu.t` and holds `imu`; so does a call with `imu.t <= t` (a repeated or older sample
+    /// replaces the held one without propagating).
+    ///
+    /// Covariance: `P = F P F^T + Q` with `F` from [`crate::nominal::transition`] and `Q` from
+    /// [`Ekf::process_noise`], symmetrised.
+    fn predict(&self, st: &mut EkfState, imu: &ImuSample) {
+        let Some(held) = st.held else {
+            st.t = imu.t;
+            st.held = Some(*imu);
+            return;
+        };
+        let dt = imu.t - st.t;
+        if dt > 0.0 {
+            let u = ImuInput { specific_force: held.specific_force, angular_rate: held.angular_rate };
+            let f = transition(&st.nominal, &u, dt);
+            let omega_dt = (u.angular_rate - st.nominal.gyro_bias) * dt;
+            st.nominal = mechanise(&st.nominal, &u, dt, self.config.gravity_m_s2);
+            let mut p = f * st.covariance * f.transpose() + self.process_noise(&omega_dt, dt);
+            symmetrise(&mut p);
+            st.covariance = p;
+            st.t = imu.t;
+            st.last_dt = dt;
+        }
+        st.held = Some(*imu);
+    }
+
+    /// Applies a fix at the state's current time (the caller predicts to the fix's time first;
+    /// the fix's own `t` is not used). Motion capture: residual `(p_meas - p, Log(q^-1 q_meas))`,
+    /// `H = [I 0 0 0 0; 0 0 I 0 0]`. GNSS: `(p_meas - p, v_meas - v)`, `H = [I 0 0 0 0; 0 I 0 0 0]`.
+    /// Barometer: `z_meas - p_z`, `H = e_z^T` on the position.
+    fn correct(&self, st: &mut EkfState, m: &Measurement) -> Correction {
+        match m {
+            Measurement::Pose(f) => self.correct_pose(st, f),
+            Measurement::Gnss(f) => self.correct_gnss(st, f),
+            Measurement::Baro(f) => self.correct_baro(st, f),
+        }
+    }
+
+    fn estimate(&self, st: &EkfState) -> Estimate {
+        let n = &st.nominal;
+        let omega = st.held.map_or(Vector3::zeros(), |s| s.angular_rate - n.gyro_bias);
+        let p = &st.covariance;
+        let mut c = SMatrix::<f64, 12, 12>::zeros();
+        // Blocks (p, v, theta) as they are; omega = w - b_g, so d omega = -d b_g + n_g.
+        c.fixed_view_mut::<9, 9>(0, 0).copy_from(&p.fixed_view::<9, 9>(0, 0));
+        let cross = -p.fixed_view::<9, 3>(0, err::BG);
+        c.fixed_view_mut::<9, 3>(0, 9).copy_from(&cross);
+        c.fixed_view_mut::<3, 9>(9, 0).copy_from(&cross.transpose());
+        let mut ww = p.fixed_view::<3, 3>(err::BG, err::BG).into_owned();
+        if st.last_dt > 0.0 {
+            ww += Matrix3::identity() * (self.gyro_psd / st.last_dt);
+        }
+        c.fixed_view_mut::<3, 3>(9, 9).copy_from(&ww);
+        Estimate {
+            t: st.t,
+            position: n.position,
+            velocity: n.velocity,
+            attitude: n.attitude,
+            euler: Estimate::euler_of(&n.attitude),
+            omega,
+            accel_bias: n.accel_bias,
+            gyro_bias: n.gyro_bias,
+            covariance: c,
+        }
+    }
+}
+
+/// The attitude error `Log(q_est^-1 q_true)` as a body-frame rotation vector, rad (the filter's
+/// attitude error convention).
+pub fn attitude_error(estimate: &UnitQuaternion<f64>, truth: &UnitQuaternion<f64>) -> Vector3<f64> {
+    log_so3(&(estimate.inverse() * truth))
+}

@@ -1,0 +1,144 @@
+//! Consistency: a Monte Carlo of seeded indoor flights (IMU + motion capture, the filter's noises
+//! equal to the sensors'), the average NEES over the runs at several times and the pooled NIS of
+//! the fixes inside two-sided chi-square bounds (Wilson–Hilferty).
+//!
+//! Eleven statistics are checked (NEES of (p, v, att) and of all 15 states at five times, and the
+//! NIS), so each is held to the two-sided `1 - 0.05/11` bounds (Bonferroni): the family passes
+//! with probability >= 95 % for a consistent filter. Held to the per-check 95 % bounds, a
+//! consistent filter fails some check in about 30 % of seed groups (measured: 30 of 100 groups of
+//! 40 runs over seeds 1000..4999; each single check failed in 2-6 % of the groups, as it should).
+//! Both bounds are printed.
+
+mod common;
+
+use common::{G, IMU_HZ, Motion, fly};
+use estimator::chi2::average_chi_square_bounds;
+use estimator::{Correction, Ekf, EkfConfig, ErrorMatrix, ErrorVector, InitialBelief, Nominal};
+use nalgebra::Vector3;
+use quad_dynamics::sensors::{Sensors, SensorsConfig, rng};
+use rand::RngExt;
+use rand_distr::StandardNormal;
+
+const DURATION_S: f64 = 4.0;
+const CHECK_TIMES_S: [f64; 5] = [0.5, 1.0, 2.0, 3.0, 4.0];
+/// Number of statistics checked together.
+const CHECKS: usize = 2 * CHECK_TIMES_S.len() + 1;
+
+/// A belief drawn around the truth from the prior: `truth (+) L n`, `L L^T = P0`, over position,
+/// velocity and attitude; the biases start at zero (the sensors draw the true ones from the
+/// turn-on sigmas, which the prior's bias sigmas equal).
+fn drawn_belief(truth: &Nominal, p0: &ErrorMatrix, seed: u64) -> InitialBelief {
+    let mut r = rng(seed, 100);
+    let l = p0.cholesky().expect("prior is positive definite").l();
+    let n = ErrorVector::from_fn(|i, _| if i < 9 { r.sample(StandardNormal) } else { 0.0 });
+    let x = truth.boxplus(&(l * n));
+    InitialBelief {
+        t: 0.0,
+        position: x.position,
+        velocity: x.velocity,
+        attitude: x.attitude,
+        accel_bias: Vector3::zeros(),
+        gyro_bias: Vector3::zeros(),
+    }
+}
+
+/// Average NEES (p, v, att) and (all 15) at each check time, and the pooled NIS with its count
+/// and dimension.
+struct Summary {
+    nees9: [f64; CHECK_TIMES_S.len()],
+    nees15: [f64; CHECK_TIMES_S.len()],
+    nis: f64,
+    fixes: usize,
+}
+
+fn monte_carlo(runs: usize, seed0: u64) -> Summary {
+    let sensors_cfg = SensorsConfig::indoor();
+    let sensors = Sensors::new(&sensors_cfg, IMU_HZ).unwrap();
+    let cfg = EkfConfig {
+        init_position_sigma_m: 0.05,
+        init_velocity_sigma_m_s: 0.05,
+        init_attitude_sigma_rad: 0.02,
+        ..EkfConfig::matched(&sensors_cfg, G)
+    };
+    let ekf = Ekf::new(cfg).unwrap();
+    let p0 = ekf.initial_covariance();
+    let motion = Motion::smooth();
+    let ticks = CHECK_TIMES_S.map(|t| (t * IMU_HZ).round() as usize);
+    let mut s = Summary { nees9: [0.0; 5], nees15: [0.0; 5], nis: 0.0, fixes: 0 };
+    for run in 0..runs {
+        let seed = seed0 + run as u64;
+        fly(
+            &ekf,
+            &sensors,
+            &motion,
+            seed,
+            DURATION_S,
+            |t| drawn_belief(t, &p0, seed),
+            |step| {
+                for c in step.corrections {
+                    if let Correction::Accepted { nis, dim } = c {
+                        assert_eq!(*dim, 6);
+                        s.nis += nis;
+                        s.fixes += 1;
+                    }
+                }
+                if let Some(i) = ticks.iter().position(|&k| k == step.k) {
+                    s.nees9[i] += step.state.nees(&step.truth, 0, 9).unwrap() / runs as f64;
+                    s.nees15[i] += step.state.nees(&step.truth, 0, 15).unwrap() / runs as f64;
+                }
+            },
+        );
+    }
+    s.nis /= s.fixes as f64;
+    s
+}
+
+/// Prints the statistics with the per-check 95 % and the family-wise (Bonferroni) bounds and
+/// asserts the latter.
+fn check(s: &Summary, runs: usize) {
+    let level = 1.0 - 0.05 / CHECKS as f64;
+    let bounds = |n_runs: usize, dof: usize| {
+        (average_chi_square_bounds(0.95, n_runs, dof), average_chi_square_bounds(level, n_runs, dof))
+    };
+    let (b9, f9) = bounds(runs, 9);
+    let (b15, f15) = bounds(runs, 15);
+    let (bn, fnis) = bounds(s.fixes, 6);
+    let mut failures = Vec::new();
+    for (i, t) in CHECK_TIMES_S.iter().enumerate() {
+        println!(
+            "t = {t:.1} s: NEES(p,v,att) = {:.3} (95 %: [{:.3}, {:.3}], family: [{:.3}, {:.3}]), \
+             NEES(15) = {:.3} (95 %: [{:.3}, {:.3}], family: [{:.3}, {:.3}])",
+            s.nees9[i], b9.0, b9.1, f9.0, f9.1, s.nees15[i], b15.0, b15.1, f15.0, f15.1
+        );
+        if !(s.nees9[i] > f9.0 && s.nees9[i] < f9.1) {
+            failures.push(format!("t = {t}: NEES(9) = {} outside {f9:?}", s.nees9[i]));
+        }
+        if !(s.nees15[i] > f15.0 && s.nees15[i] < f15.1) {
+            failures.push(format!("t = {t}: NEES(15) = {} outside {f15:?}", s.nees15[i]));
+        }
+    }
+    println!(
+        "NIS over {} fixes (6-dim): {:.4} (95 %: [{:.4}, {:.4}], family: [{:.4}, {:.4}])",
+        s.fixes, s.nis, bn.0, bn.1, fnis.0, fnis.1
+    );
+    if !(s.nis > fnis.0 && s.nis < fnis.1) {
+        failures.push(format!("NIS = {} outside {fnis:?}", s.nis));
+    }
+    assert!(failures.is_empty(), "{failures:#?}");
+}
+
+/// 50 flights of 4 s (seeds 2000..2049).
+#[test]
+fn nees_and_nis_within_chi_square_bounds() {
+    let runs = 50;
+    check(&monte_carlo(runs, 2000), runs);
+}
+
+/// 2000 flights (seeds 100000..101999): run with `cargo test -p estimator --test nees -- --ignored`
+/// (about a minute in the dev profile).
+#[test]
+#[ignore = "large Monte Carlo, about a minute"]
+fn nees_large_sample() {
+    let runs = 2000;
+    check(&monte_carlo(runs, 100_000), runs);
+}
