@@ -11,6 +11,8 @@ use quad_dynamics::params::PAPER_VEHICLE_TOML;
 use quad_dynamics::state::idx;
 use quad_dynamics::{AnyIntegrator, DormandPrince, Euler, Rk4, SimOptions, Vehicle};
 
+mod robust;
+
 /// The bundled rotor command file that `quadpinn simulate` replays by default.
 const DEMO_ROTOR_CSV: &str = include_str!("../configs/rotor-speeds/demo.csv");
 
@@ -31,6 +33,8 @@ enum Command {
     Fly(FlyArgs),
     /// Tune a controller file's gains (and FOPID orders) by coordinate search under the robustness constraint
     Tune(TuneArgs),
+    /// The robustness study: every controller under sensors + EKF, turbulence and model mismatch, over many seeds; tables and figures
+    Robust(robust::RobustArgs),
     /// Minimize classical test functions with every optimizer from seeded random starts and print a Markdown table
     Optbench(OptbenchArgs),
 }
@@ -59,6 +63,47 @@ struct FlyArgs {
     /// the grid): the --controller cascade (default: pid-tuned) closed around the network's plan
     #[arg(long)]
     pinn_weights: Option<PathBuf>,
+    /// Start from the config's [conditions] section instead of the ideal world (the options below
+    /// then change it)
+    #[arg(long)]
+    config_conditions: bool,
+    /// What the controller flies on: the true state or the EKF's estimate
+    #[arg(long, value_enum)]
+    estimator: Option<EstimatorArg>,
+    /// The sensors the EKF reads
+    #[arg(long, value_enum)]
+    sensors: Option<SensorsArg>,
+    /// Dryden turbulence of this severity (MIL-F-8785C: light, moderate, severe)
+    #[arg(long, value_enum)]
+    turbulence: Option<TurbulenceArg>,
+    /// Factor on the flown vehicle's mass (the controller keeps the nominal one)
+    #[arg(long)]
+    mass_factor: Option<f64>,
+    /// Factor on the flown vehicle's thrust coefficient
+    #[arg(long)]
+    thrust_factor: Option<f64>,
+    /// Seed of the sensor noise and turbulence
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum EstimatorArg {
+    Truth,
+    Ekf,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum SensorsArg {
+    Indoor,
+    Outdoor,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum TurbulenceArg {
+    Light,
+    Moderate,
+    Severe,
 }
 
 #[derive(clap::Args)]
@@ -81,6 +126,10 @@ enum KnobSet {
     GainsAndOrders,
     /// Only the fractional orders
     Orders,
+    /// Every gain and the derivative filters of the velocity and rate loops
+    GainsAndFilters,
+    /// Every gain, the derivative filters and the fractional orders (FOPID files)
+    All,
 }
 
 #[derive(clap::Args)]
@@ -103,6 +152,10 @@ struct TuneArgs {
     /// Name written into the tuned file
     #[arg(long)]
     name: Option<String>,
+    /// Rank candidates by their flights in the config's [conditions] (sensors, EKF, wind,
+    /// mismatch; seeds 0 and 1) instead of the ideal flight; the ideal-world constraints stay
+    #[arg(long)]
+    realistic: bool,
 }
 
 #[derive(clap::Args)]
@@ -176,6 +229,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Optbench(args) => optbench(args),
         Command::Fly(args) => fly(args),
         Command::Tune(args) => tune(args),
+        Command::Robust(args) => robust::robust(args),
     }
 }
 
@@ -243,7 +297,7 @@ fn simulate(args: SimulateArgs) -> Result<()> {
 
 fn fly(args: FlyArgs) -> Result<()> {
     use experiments::config::{ExperimentConfig, STAR_TOML};
-    use experiments::flight::{AXES, Perturbation, fly};
+    use experiments::flight::AXES;
     use experiments::trajectory::Path;
     let (vehicle_text, vehicle_name) =
         read_or_default(&args.vehicle, ("configs/vehicles/paper.toml", PAPER_VEHICLE_TOML))?;
@@ -267,17 +321,12 @@ fn fly(args: FlyArgs) -> Result<()> {
     opts.validate().with_context(|| format!("experiment config {cfg_name}, [sim]"))?;
     let cascade = control_pid::Cascade::from_toml(&ctl_text, &vehicle, 1.0 / opts.tick_hz)
         .with_context(|| format!("controller file {ctl_name}"))?;
-    if !(args.latency_s.is_finite() && args.latency_s >= 0.0) {
-        bail!("`--latency-s` = {} is invalid: expected a finite number >= 0", args.latency_s);
-    }
-    if !(args.motor_slowdown.is_finite() && args.motor_slowdown > 0.0) {
-        bail!("`--motor-slowdown` = {} is invalid: expected a finite number > 0", args.motor_slowdown);
-    }
-    let pert = Perturbation { latency_s: args.latency_s, motor_slowdown: args.motor_slowdown };
+    let conditions = fly_conditions(&args, &cfg, &opts, &vehicle)
+        .with_context(|| format!("the flight's conditions (options and {cfg_name} [conditions])"))?;
     let start = Instant::now();
     let name = cascade.raw().name.clone();
     let flight = match &args.pinn_weights {
-        None => fly(&cascade, &vehicle, &path, &opts, pert),
+        None => experiments::flight::fly_in(&cascade, &vehicle, &path, &opts, &conditions, args.seed),
         Some(file) => {
             let text =
                 std::fs::read_to_string(file).with_context(|| format!("reading {}", file.display()))?;
@@ -286,7 +335,14 @@ fn fly(args: FlyArgs) -> Result<()> {
             let plan =
                 experiments::pinn::Plan::from_network(&mlp, &head, &params, &vehicle, &path, opts.tick_hz);
             let controller = experiments::pinn::PinnController { plan, cascade };
-            experiments::flight::fly_controller(&controller, &vehicle, &path, &opts, pert)
+            experiments::flight::fly_controller_in(
+                &controller,
+                &vehicle,
+                &path,
+                &opts,
+                &conditions,
+                args.seed,
+            )
         }
     }
     .context("flight stopped")?;
@@ -309,6 +365,52 @@ fn fly(args: FlyArgs) -> Result<()> {
         eprintln!("wrote {}", out.display());
     }
     Ok(())
+}
+
+/// The conditions of `quadpinn fly`: the ideal world (or the config's `[conditions]`) changed by
+/// the options.
+fn fly_conditions(
+    args: &FlyArgs,
+    cfg: &experiments::config::ExperimentConfig,
+    opts: &SimOptions,
+    vehicle: &Vehicle,
+) -> Result<experiments::conditions::Conditions> {
+    use experiments::conditions::{Conditions, ConditionsConfig, EstimatorKind, SensorProfile};
+    let mut c = if args.config_conditions { cfg.conditions.clone() } else { ConditionsConfig::default() };
+    if let Some(e) = args.estimator {
+        c.estimator = match e {
+            EstimatorArg::Truth => EstimatorKind::Truth,
+            EstimatorArg::Ekf => EstimatorKind::Ekf,
+        };
+    }
+    if let Some(s) = args.sensors {
+        c.sensors = match s {
+            SensorsArg::Indoor => SensorProfile::Indoor,
+            SensorsArg::Outdoor => SensorProfile::Outdoor,
+        };
+    }
+    if let Some(t) = args.turbulence {
+        use quad_dynamics::turbulence::Severity;
+        let severity = match t {
+            TurbulenceArg::Light => Severity::Light,
+            TurbulenceArg::Moderate => Severity::Moderate,
+            TurbulenceArg::Severe => Severity::Severe,
+        };
+        c.wind = experiments::conditions::dryden_at(&c.wind, severity.wind_speed_6m_m_s());
+    }
+    if let Some(m) = args.mass_factor {
+        c.mismatch.mass_factor = m;
+    }
+    if let Some(f) = args.thrust_factor {
+        c.mismatch.thrust_coeff_factor = f;
+    }
+    if args.latency_s != 0.0 {
+        c.mismatch.latency_s = args.latency_s;
+    }
+    if args.motor_slowdown != 1.0 {
+        c.mismatch.motor_time_factor = args.motor_slowdown;
+    }
+    Ok(Conditions::new(c, opts, vehicle)?)
 }
 
 fn run_main(args: RunArgs) -> Result<()> {
@@ -458,7 +560,7 @@ fn git_revision() -> String {
 fn tune(args: TuneArgs) -> Result<()> {
     use experiments::config::{ExperimentConfig, STAR_TOML};
     use experiments::trajectory::Path;
-    use experiments::tune::{gain_knobs, order_knobs, tune};
+    use experiments::tune::{filter_knobs, gain_knobs, order_knobs, tune_in};
     if args.max_evals == 0 {
         bail!("`--max-evals` = 0 is invalid: expected at least 1");
     }
@@ -478,6 +580,19 @@ fn tune(args: TuneArgs) -> Result<()> {
         KnobSet::Gains => gain_knobs(),
         KnobSet::Orders => order_knobs(),
         KnobSet::GainsAndOrders => gain_knobs().into_iter().chain(order_knobs()).collect(),
+        KnobSet::GainsAndFilters => gain_knobs().into_iter().chain(filter_knobs()).collect(),
+        KnobSet::All => gain_knobs().into_iter().chain(filter_knobs()).chain(order_knobs()).collect(),
+    };
+    let realistic = if args.realistic {
+        if cfg.conditions.is_ideal() {
+            bail!("`--realistic`: the experiment config {cfg_name} has no non-ideal [conditions] section");
+        }
+        Some(
+            experiments::conditions::Conditions::new(cfg.conditions.clone(), &opts, &vehicle)
+                .with_context(|| format!("experiment config {cfg_name}, [conditions]"))?,
+        )
+    } else {
+        None
     };
     let bar = indicatif::ProgressBar::new(args.max_evals as u64);
     bar.set_style(
@@ -488,28 +603,41 @@ fn tune(args: TuneArgs) -> Result<()> {
     );
     let revision = git_revision(); // before anything is written
     let t0 = Instant::now();
-    let result = tune(&start, &knobs, &vehicle, &path, &opts, args.max_evals, |n, v, c| {
-        bar.set_position(n as u64);
-        bar.set_message(format!("{c:.4e} (margin violation {v} ticks)"));
-    })?;
+    let result =
+        tune_in(&start, &knobs, &vehicle, &path, &opts, realistic.as_ref(), args.max_evals, |n, v, c| {
+            bar.set_position(n as u64);
+            bar.set_message(format!("{c:.4e} (margin violation and realistic clipping {v} ticks)"));
+        })?;
     bar.finish_and_clear();
     let mut best = result.best.clone();
     best.name = args.name.clone().unwrap_or_else(|| format!("{}-tuned", start.name));
     best.provenance = format!(
-        "tuned by `quadpinn tune --from {} --knobs {} --max-evals {}` on {} (git {}): cost {:.4e} -> {:.4e} in {} evaluations; every kept candidate flew cleanly with 2 ms extra latency and 1.5x slower motors; clipped ticks at 3 ms and 1.5x: {}",
+        "tuned by `quadpinn tune --from {} --knobs {} --max-evals {}{}` on {} (git {}): cost {:.4e} -> {:.4e} in {} evaluations; every kept candidate flew cleanly with 2 ms extra latency and 1.5x slower motors; clipped ticks at 3 ms and 1.5x: {}{}",
         args.from.display(),
         match args.knobs {
             KnobSet::Gains => "gains",
             KnobSet::Orders => "orders",
             KnobSet::GainsAndOrders => "gains-and-orders",
+            KnobSet::GainsAndFilters => "gains-and-filters",
+            KnobSet::All => "all",
         },
         args.max_evals,
+        if args.realistic { " --realistic" } else { "" },
         cfg_name,
         revision,
         result.start_cost,
         result.evaluation.cost,
         result.evaluations,
-        result.evaluation.margin_violation
+        result.evaluation.margin_violation,
+        if args.realistic {
+            format!(
+                "; ranked by the flights in [conditions] `{}` (seeds 0, 1; clipped ticks {})",
+                cfg.conditions.label(),
+                result.evaluation.realistic_clipped
+            )
+        } else {
+            String::new()
+        }
     );
     let text = toml::to_string(&best).context("serializing the tuned controller")?;
     write_bytes(&args.out, text.as_bytes())?;

@@ -3,6 +3,7 @@
 use quad_dynamics::SimOptions;
 use serde::{Deserialize, Serialize};
 
+use crate::conditions::ConditionsConfig;
 use crate::trajectory::TrajectoryConfig;
 
 /// The `[sim]` section.
@@ -33,6 +34,11 @@ pub struct ExperimentConfig {
     /// What `quadpinn run` flies (the defaults of [`RunConfig`] when absent).
     #[serde(default)]
     pub run: RunConfig,
+    /// The realistic conditions `quadpinn run` flies every controller in beside the ideal world,
+    /// and `quadpinn fly --config-conditions` and `quadpinn tune --realistic` fly in (ideal when
+    /// absent).
+    #[serde(default, skip_serializing_if = "ConditionsConfig::is_ideal")]
+    pub conditions: ConditionsConfig,
 }
 
 /// Which optimizer trains a PINN in `quadpinn run`.

@@ -41,6 +41,11 @@ const PALETTE: [RGBColor; 8] = [
     RGBColor(127, 127, 127),
 ];
 
+/// The `i`-th colour of the figures' palette (cycling).
+pub fn color(i: usize) -> RGBColor {
+    PALETTE[i % PALETTE.len()]
+}
+
 fn err<E: std::fmt::Debug>(figure: &'static str) -> impl Fn(E) -> FigureError {
     move |e| FigureError { figure, message: format!("{e:?}") }
 }

@@ -32,6 +32,7 @@ use quad_dynamics::{SimOptions, Vehicle};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use crate::conditions::{Conditions, ConditionsConfig};
 use crate::config::{ExperimentConfig, RunConfig, RunOptimizer, SimConfig};
 use crate::pinn::PinnOptions;
 use crate::replay::save_trajectory_csv;
@@ -98,6 +99,10 @@ pub struct GridConfig {
     pub run: RunConfig,
     /// The axes.
     pub grid: GridAxes,
+    /// The conditions every flight of the grid flies in (ideal when absent; the PINNs are trained
+    /// on the nominal model whatever the conditions).
+    #[serde(default, skip_serializing_if = "ConditionsConfig::is_ideal")]
+    pub conditions: ConditionsConfig,
 }
 
 /// Keys of `[run]` that a grid file may not set: the axes replace them.
@@ -140,7 +145,12 @@ impl GridConfig {
     }
 
     fn experiment(&self) -> ExperimentConfig {
-        ExperimentConfig { trajectory: self.trajectory.clone(), sim: self.sim, run: self.run.clone() }
+        ExperimentConfig {
+            trajectory: self.trajectory.clone(),
+            sim: self.sim,
+            run: self.run.clone(),
+            conditions: self.conditions.clone(),
+        }
     }
 }
 
@@ -377,6 +387,7 @@ pub struct Grid {
     prepared: Prepared,
     sim: SimOptions,
     activations: Vec<Activation>,
+    conditions: Conditions,
 }
 
 fn no_duplicates<T: PartialEq + std::fmt::Debug>(field: &str, v: &[T]) -> Result<(), GridError> {
@@ -444,7 +455,9 @@ impl Grid {
         let prepared = prepare(&cfg.experiment(), &vehicle, read)?;
         let sim = cfg.sim.options();
         sim.validate()?;
-        Ok(Self { cfg, vehicle, prepared, sim, activations })
+        let conditions = Conditions::new(cfg.conditions.clone(), &sim, &vehicle)
+            .map_err(|e| GridError::Run(RunError::Conditions(e)))?;
+        Ok(Self { cfg, vehicle, prepared, sim, activations, conditions })
     }
 
     /// The config.
@@ -481,6 +494,7 @@ impl Grid {
             path: &self.prepared.path,
             sim: &self.sim,
             pinn_cascade: &self.prepared.pinn_cascade,
+            conditions: &self.conditions,
         }
     }
 

@@ -22,6 +22,7 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
+pub mod conditions;
 pub mod config;
 pub mod error;
 pub mod figures;
@@ -32,6 +33,7 @@ pub mod paper;
 pub mod pinn;
 pub mod replay;
 pub mod report;
+pub mod robust;
 pub mod run;
 pub mod store;
 pub mod trajectory;

@@ -12,19 +12,22 @@ use pinn_core::{Schedule, Sweep, TrainConfig, TrainStop, log_grid, stability_swe
 use quad_dynamics::{SimOptions, Trajectory, Vehicle};
 use serde::{Deserialize, Serialize};
 
+use crate::conditions::{Conditions, ConditionsError};
 use crate::config::{ExperimentConfig, RunConfig, RunOptimizer};
-use crate::flight::{AXES, Metrics, Perturbation, fly, fly_controller};
+use crate::flight::{AXES, Crash, EstimationErrors, Metrics, fly_controller_in, fly_in};
 use crate::pinn::{PinnController, PinnOptions, Plan, PlanErrors, build, plan_errors};
 use crate::trajectory::{Path, TrajectoryError};
 
 /// The controller files bundled with the program, by name.
-pub const BUNDLED_CONTROLLERS: [(&str, &str); 6] = [
+pub const BUNDLED_CONTROLLERS: [(&str, &str); 8] = [
     ("pid-reference", include_str!("../../../configs/controllers/pid-reference.toml")),
     ("pid-tuned", include_str!("../../../configs/controllers/pid-tuned.toml")),
     ("fopid-start", include_str!("../../../configs/controllers/fopid-start.toml")),
     ("fopid-tuned", include_str!("../../../configs/controllers/fopid-tuned.toml")),
     ("pidff-reference", include_str!("../../../configs/controllers/pidff-reference.toml")),
     ("pidff-tuned", include_str!("../../../configs/controllers/pidff-tuned.toml")),
+    ("pid-realistic", include_str!("../../../configs/controllers/pid-realistic.toml")),
+    ("pidff-realistic", include_str!("../../../configs/controllers/pidff-realistic.toml")),
 ];
 
 /// Errors before or during a run.
@@ -68,6 +71,12 @@ pub enum RunError {
     /// An optimizer's settings are out of range.
     #[error(transparent)]
     Optimizer(#[from] fracgrad::FracError),
+    /// A trained network's weights do not load.
+    #[error("weights: {0}")]
+    Weights(#[from] pinn_core::weights::WeightsError),
+    /// The `[conditions]` section is invalid.
+    #[error("[conditions]: {0}")]
+    Conditions(#[from] ConditionsError),
 }
 
 /// The text of a controller by bundled name, or read from a path (the caller does the IO).
@@ -104,6 +113,9 @@ pub struct Timing {
 pub struct RunRow {
     /// `PID (pid-tuned)`, `PINN (Adam)`, ...
     pub model: String,
+    /// The conditions of the flight (`ideal`, or the name of the config's `[conditions]`).
+    #[serde(default = "ideal")]
+    pub condition: String,
     /// How it ended.
     pub outcome: Outcome,
     /// `ok`, or what went wrong (`diverged at epoch 2 (...)`).
@@ -118,6 +130,12 @@ pub struct RunRow {
     pub metrics: Option<Metrics>,
     /// Plan errors against the reference (PINN rows).
     pub plan: Option<PlanErrors>,
+    /// The first crash-limit violation of the flight, if any.
+    #[serde(default)]
+    pub crash: Option<Crash>,
+    /// How far the estimate the controller flew on was from the truth (EKF in the loop).
+    #[serde(default)]
+    pub estimation: Option<EstimationErrors>,
     /// Wall times.
     pub timing: Timing,
     /// The flown trajectory.
@@ -128,10 +146,20 @@ pub struct RunRow {
     pub weights: Option<String>,
 }
 
+fn ideal() -> String {
+    "ideal".into()
+}
+
 impl RunRow {
+    /// Whether a PINN row trained to the end (its flight may still have failed).
+    pub fn trained(&self) -> bool {
+        matches!(self.outcome, Outcome::Ok | Outcome::FlightFailed)
+    }
+
     fn unflown(model: String, outcome: Outcome, status: String, lr: Option<f64>, train_s: f64) -> Self {
         Self {
             model,
+            condition: ideal(),
             outcome,
             status,
             lr,
@@ -139,6 +167,8 @@ impl RunRow {
             best_loss: None,
             metrics: None,
             plan: None,
+            crash: None,
+            estimation: None,
             timing: Timing { train_s, flight_s: 0.0 },
             record: None,
             weights: None,
@@ -248,6 +278,9 @@ pub fn prepare(
         baselines.push((name.clone(), controller(vehicle, name, &text(name)?, dt)?));
     }
     let pinn_cascade = controller(vehicle, &r.pinn_cascade, &text(&r.pinn_cascade)?, dt)?;
+    if !cfg.conditions.is_ideal() {
+        Conditions::new(cfg.conditions.clone(), &cfg.sim.options(), vehicle)?;
+    }
     Ok(Prepared { path, baselines, pinn_cascade })
 }
 
@@ -314,15 +347,18 @@ pub struct Bench<'a> {
     pub sim: &'a SimOptions,
     /// The cascade the PINN controller closes.
     pub pinn_cascade: &'a Cascade,
+    /// The conditions of the flights (seed 0 for the baselines, the training seed for a PINN).
+    pub conditions: &'a Conditions,
 }
 
 impl Bench<'_> {
     /// Flies a baseline cascade; the model name says PID, FOPID or PID+FF.
     pub fn baseline(&self, name: &str, cascade: &Cascade) -> Result<RunRow, RunError> {
         let t0 = Instant::now();
-        let f = fly(cascade, self.vehicle, self.path, self.sim, Perturbation::default())?;
+        let f = fly_in(cascade, self.vehicle, self.path, self.sim, self.conditions, 0)?;
         Ok(RunRow {
             model: format!("{} ({name})", baseline_kind(name, cascade)),
+            condition: self.conditions.config.label(),
             outcome: Outcome::Ok,
             status: "ok".into(),
             lr: None,
@@ -330,10 +366,58 @@ impl Bench<'_> {
             best_loss: None,
             metrics: Some(f.metrics),
             plan: None,
+            crash: f.crash,
+            estimation: f.estimation,
             timing: Timing { train_s: 0.0, flight_s: t0.elapsed().as_secs_f64() },
             record: Some(f.record),
             weights: None,
         })
+    }
+
+    /// `row` (an ideal-world row that flew) flown again under `conditions` with `seed`: a baseline
+    /// by its cascade, a PINN by its trained network (never retrained). A failed flight is a row
+    /// with its outcome.
+    pub fn again_in(
+        &self,
+        row: &RunRow,
+        cascade: Option<&Cascade>,
+        conditions: &Conditions,
+        seed: u64,
+    ) -> Result<RunRow, RunError> {
+        let t0 = Instant::now();
+        let (v, p, o) = (self.vehicle, self.path, self.sim);
+        let flight = match (cascade, &row.weights) {
+            (Some(c), _) => fly_in(c, v, p, o, conditions, seed),
+            (None, Some(w)) => {
+                let (mlp, head, params) = pinn_core::weights::from_text::<f32>(w, None)?;
+                let plan = Plan::from_network(&mlp, &head, &params, v, p, o.tick_hz);
+                let controller = PinnController { plan, cascade: self.pinn_cascade.clone() };
+                fly_controller_in(&controller, v, p, o, conditions, seed)
+            }
+            (None, None) => return Ok(RunRow { condition: conditions.config.label(), ..row.clone() }),
+        };
+        let mut again = RunRow {
+            condition: conditions.config.label(),
+            timing: Timing { train_s: 0.0, flight_s: 0.0 },
+            weights: None,
+            ..row.clone()
+        };
+        match flight {
+            Ok(f) => {
+                again.metrics = Some(f.metrics);
+                again.crash = f.crash;
+                again.estimation = f.estimation;
+                again.record = Some(f.record);
+            }
+            Err(e) => {
+                again.outcome = Outcome::FlightFailed;
+                again.status = format!("the flight stopped: {e}");
+                again.metrics = None;
+                again.record = None;
+            }
+        }
+        again.timing.flight_s = t0.elapsed().as_secs_f64();
+        Ok(again)
     }
 
     /// The stability sweep of the optimizer `kind` for the PINN of `opts`, from the initialisation of
@@ -391,14 +475,16 @@ impl Bench<'_> {
             plan: Plan::sample(&pinn, &out.params, self.vehicle, self.path, self.sim.tick_hz),
             cascade: self.pinn_cascade.clone(),
         };
-        let flight = fly_controller(&controller, self.vehicle, self.path, self.sim, Perturbation::default());
+        let flight =
+            fly_controller_in(&controller, self.vehicle, self.path, self.sim, self.conditions, training.seed);
         let weights = Some(pinn_core::weights::to_text(pinn.mlp(), pinn.head(), &out.params));
-        let (outcome, status, metrics, record) = match flight {
-            Ok(f) => (Outcome::Ok, "ok".to_string(), Some(f.metrics), Some(f.record)),
-            Err(e) => (Outcome::FlightFailed, format!("the flight stopped: {e}"), None, None),
+        let (outcome, status, metrics, crash, estimation, record) = match flight {
+            Ok(f) => (Outcome::Ok, "ok".to_string(), Some(f.metrics), f.crash, f.estimation, Some(f.record)),
+            Err(e) => (Outcome::FlightFailed, format!("the flight stopped: {e}"), None, None, None, None),
         };
         Ok(RunRow {
             model,
+            condition: self.conditions.config.label(),
             outcome,
             status,
             lr,
@@ -406,6 +492,8 @@ impl Bench<'_> {
             best_loss: Some(out.best),
             metrics,
             plan: Some(plan_err),
+            crash,
+            estimation,
             timing: Timing { train_s, flight_s: t1.elapsed().as_secs_f64() },
             record,
             weights,
@@ -448,7 +536,9 @@ pub fn run(
     let Prepared { path, baselines, pinn_cascade } = prepare(cfg, vehicle, read)?;
     let sim = cfg.sim.options();
     sim.validate()?;
-    let bench = Bench { vehicle, path: &path, sim: &sim, pinn_cascade: &pinn_cascade };
+    let ideal_world = Conditions::default();
+    let bench =
+        Bench { vehicle, path: &path, sim: &sim, pinn_cascade: &pinn_cascade, conditions: &ideal_world };
     let r = &cfg.run;
     let mut rows = Vec::new();
     for (name, cascade) in &baselines {
@@ -457,37 +547,66 @@ pub fn run(
     }
     let popts = PinnOptions { points: r.points, hidden: r.hidden.clone(), ..PinnOptions::tuned() };
     for &kind in &r.optimizers {
+        rows.push(bench.tuned_pinn(&popts, kind, r, progress)?);
+    }
+    if !cfg.conditions.is_ideal() {
+        let conditions = Conditions::new(cfg.conditions.clone(), &sim, vehicle)?;
+        progress(RunProgress::Phase(format!("flying every controller in `{}`", conditions.config.label())));
+        let ideal_rows = rows.len();
+        for i in 0..ideal_rows {
+            let cascade = baselines.get(i).map(|b| &b.1);
+            let again = bench.again_in(&rows[i], cascade, &conditions, r.seed)?;
+            rows.push(again);
+        }
+    }
+    Ok(rows)
+}
+
+impl Bench<'_> {
+    /// The PINN of `popts` trained with `kind` as `[run]` says (Adam at `run.adam_lr`, the others
+    /// at the largest stable rate of their sweep) and flown: a row, also when the sweep found no
+    /// stable rate or the training diverged.
+    pub fn tuned_pinn(
+        &self,
+        popts: &PinnOptions,
+        kind: RunOptimizer,
+        r: &RunConfig,
+        progress: &mut dyn FnMut(RunProgress),
+    ) -> Result<RunRow, RunError> {
         let t0 = Instant::now();
         let lr = if kind == RunOptimizer::Adam {
             Some(r.adam_lr)
         } else {
             progress(RunProgress::Phase(format!("stability sweep for {}", kind.label())));
-            bench.sweep(&popts, kind, r.frac_order, r.seed, &SweepSettings::of(r))?.largest_stable
+            self.sweep(popts, kind, r.frac_order, r.seed, &SweepSettings::of(r))?.largest_stable
         };
         let sweep_s = t0.elapsed().as_secs_f64();
         let Some(lr) = lr else {
-            rows.push(no_stable_rate(kind, r, sweep_s));
-            continue;
+            return Ok(no_stable_rate(kind, r, sweep_s));
         };
         progress(RunProgress::Phase(format!("training the PINN with {} at lr {lr:e}", kind.label())));
         let training = Training::tuned(kind, lr, r, r.seed);
-        let mut row = bench.pinn(&popts, &training, &mut |epoch, loss| {
+        let mut row = self.pinn(popts, &training, &mut |epoch, loss| {
             progress(RunProgress::Epoch { epoch, total: r.epochs, loss })
         })?;
         row.timing.train_s += sweep_s;
-        rows.push(row);
+        Ok(row)
     }
-    Ok(rows)
 }
 
-/// The paper-style table (Tables 1 and 2: MAE in units of 1e-2) and the MSE and ISE tables.
+/// The paper-style table (Tables 1 and 2: MAE in units of 1e-2), the MSE and ISE tables, and the
+/// rotors' use (with the estimator's error for flights on an estimate).
 pub fn markdown(rows: &[RunRow]) -> String {
     let mut s = String::new();
     let head = |title: &str, unit: &str| {
         format!(
-            "### {title}\n\n| model | {} | train s | flight s | status |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n",
+            "### {title}\n\n| model | condition | {} | train s | flight s | status |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n",
             AXES.map(|a| format!("{a} ({unit})")).join(" | ")
         )
+    };
+    let status = |r: &RunRow| match &r.crash {
+        Some(c) => format!("{}; crashed ({:?}) at {:.2} s", r.status, c.reason, c.t_s),
+        None => r.status.clone(),
     };
     for (title, unit, scale, pick) in
         [("MAE", "x1e-2", 1e2, 0usize), ("MSE", "", 1.0, 1), ("ISE", "", 1.0, 2)]
@@ -506,34 +625,51 @@ pub fn markdown(rows: &[RunRow]) -> String {
                 None => vec!["-".into(); 6],
             };
             s += &format!(
-                "| {} | {} | {:.1} | {:.2} | {} |\n",
+                "| {} | {} | {} | {:.1} | {:.2} | {} |\n",
                 r.model,
+                r.condition,
                 cells.join(" | "),
                 r.timing.train_s,
                 r.timing.flight_s,
-                r.status
+                status(r)
             );
         }
         s.push('\n');
     }
+    s += "### Rotors and estimate\n\n| model | condition | energy (J) | largest rotor speed (rad/s) | saturated (s) | estimate position RMS (m) | estimate attitude RMS (rad) |\n| --- | --- | --- | --- | --- | --- | --- |\n";
+    for r in rows {
+        let Some(m) = &r.metrics else { continue };
+        let (ep, ea) = r.estimation.map_or(("-".into(), "-".into()), |e| {
+            (format!("{:.3e}", e.position_rms_m), format!("{:.3e}", e.attitude_rms_rad))
+        });
+        s += &format!(
+            "| {} | {} | {:.1} | {:.1} | {:.3} | {ep} | {ea} |\n",
+            r.model, r.condition, m.rotors.energy_j, m.rotors.max_speed_rad_s, m.rotors.saturated_s
+        );
+    }
+    s.push('\n');
     s
 }
 
-/// The metrics as CSV: `model,status,lr,axis,mae,mse,ise,max`.
+/// The metrics as CSV: `model,condition,status,lr,axis,mae,mse,ise,max,energy_j,max_rotor_speed_rad_s,saturated_s`.
 pub fn csv(rows: &[RunRow]) -> String {
-    let mut s = String::from("model,status,lr,axis,mae,mse,ise,max\n");
+    let mut s = String::from(
+        "model,condition,status,lr,axis,mae,mse,ise,max,energy_j,max_rotor_speed_rad_s,saturated_s\n",
+    );
     for r in rows {
         let lr = r.lr.map_or(String::new(), |v| format!("{v:?}"));
+        let head = format!("\"{}\",\"{}\",\"{}\",{lr}", r.model, r.condition, r.status);
         match &r.metrics {
             Some(m) => {
+                let u = &m.rotors;
                 for (a, e) in AXES.iter().zip(&m.axes) {
                     s += &format!(
-                        "\"{}\",\"{}\",{lr},{a},{:?},{:?},{:?},{:?}\n",
-                        r.model, r.status, e.mae, e.mse, e.ise, e.max
+                        "{head},{a},{:?},{:?},{:?},{:?},{:?},{:?},{:?}\n",
+                        e.mae, e.mse, e.ise, e.max, u.energy_j, u.max_speed_rad_s, u.saturated_s
                     );
                 }
             }
-            None => s += &format!("\"{}\",\"{}\",{lr},,,,,\n", r.model, r.status),
+            None => s += &format!("{head},,,,,,,,\n"),
         }
     }
     s

@@ -12,6 +12,13 @@
 //! of order 1e-2 here). Without the margin the search walks to the edge of stability: the first version of
 //! this command found gains that passed at 2 ms and crashed at 3 ms.
 //!
+//! With a realistic world (`tune_in`: conditions such as motion capture + EKF + turbulence, flown
+//! with seeds 0 and 1), the ideal-world constraints above still decide admissibility, a crash in the
+//! realistic world makes a candidate inadmissible, and candidates are ranked by the margin
+//! violation, then the clipped ticks of the realistic flights, then the mean cost of the realistic
+//! flights: the gains are chosen for the noisy flight, not for the ideal one. Gains tuned in the
+//! ideal world alone are so stiff that sensor noise saturates the rotors (docs/robustness.md).
+//!
 //! The search: for each knob in turn try one step up and one down (gains: times and divided by a
 //! factor, starting at 1.5; orders: plus and minus 0.1, within [0.5, 1.5]); keep any improvement;
 //! when a whole round improves nothing, shrink the steps (factor to its square root, order step
@@ -21,7 +28,8 @@
 use control_pid::{Cascade, RawCascade};
 use quad_dynamics::{SimOptions, Vehicle};
 
-use crate::flight::{Flight, Perturbation, fly, is_clean};
+use crate::conditions::Conditions;
+use crate::flight::{Flight, Perturbation, fly, fly_in, is_clean};
 use crate::trajectory::Path;
 
 /// What a knob moves.
@@ -89,6 +97,28 @@ pub fn gain_knobs() -> Vec<Knob> {
     ]
 }
 
+/// The derivative filters' time constants of the velocity and rate loops (a noisy measurement
+/// wants them; a noise-free one does not).
+pub fn filter_knobs() -> Vec<Knob> {
+    use KnobKind::Gain;
+    vec![
+        Knob {
+            name: "velocity.derivative_filter_s",
+            kind: Gain,
+            seed: 0.05,
+            get: |c| c.velocity.derivative_filter_s,
+            set: |c, x| c.velocity.derivative_filter_s = x,
+        },
+        Knob {
+            name: "rate.derivative_filter_s",
+            kind: Gain,
+            seed: 0.05,
+            get: |c| c.rate.derivative_filter_s,
+            set: |c, x| c.rate.derivative_filter_s = x,
+        },
+    ]
+}
+
 /// The fractional orders of the velocity and rate loops (for `kind = "fopid"` loops), x and y
 /// (p and q) moved together.
 pub fn order_knobs() -> Vec<Knob> {
@@ -124,7 +154,9 @@ fn set_order(o: &mut Option<[f64; 3]>, idx: &[usize], x: f64) {
 pub struct Evaluation {
     /// Clipped ticks with [`Perturbation::MARGIN`] (0: the margin holds).
     pub margin_violation: usize,
-    /// Cost of the nominal flight.
+    /// Clipped ticks of the realistic flights (0 without a realistic world).
+    pub realistic_clipped: usize,
+    /// Cost of the nominal flight, or the mean cost of the realistic flights.
     pub cost: f64,
     /// The nominal flight.
     pub nominal: Flight,
@@ -143,8 +175,19 @@ fn clean(f: &Flight) -> bool {
     is_clean(f, 0.5)
 }
 
-/// Flies a candidate nominally and perturbed; `None` if it is invalid or does not fly cleanly.
-pub fn evaluate(raw: &RawCascade, vehicle: &Vehicle, path: &Path, opts: &SimOptions) -> Option<Evaluation> {
+/// The seeds of the realistic flights of a tuning.
+pub const REALISTIC_SEEDS: [u64; 2] = [0, 1];
+
+/// Flies a candidate nominally and perturbed (and in `realistic`, when given, with
+/// [`REALISTIC_SEEDS`]); `None` if it is invalid, does not fly cleanly, or crashes in the
+/// realistic world.
+pub fn evaluate(
+    raw: &RawCascade,
+    vehicle: &Vehicle,
+    path: &Path,
+    opts: &SimOptions,
+    realistic: Option<&Conditions>,
+) -> Option<Evaluation> {
     let cascade = Cascade::new(raw.clone(), vehicle, 1.0 / opts.tick_hz).ok()?;
     let nominal = fly(&cascade, vehicle, path, opts, Perturbation::default()).ok()?;
     if !clean(&nominal) {
@@ -157,13 +200,27 @@ pub fn evaluate(raw: &RawCascade, vehicle: &Vehicle, path: &Path, opts: &SimOpti
     }
     let margin_violation =
         fly(&cascade, vehicle, path, opts, Perturbation::MARGIN).map_or(usize::MAX, |f| f.clipped_ticks);
-    Some(Evaluation { margin_violation, cost: cost(&nominal), nominal, perturbed })
+    let (mut realistic_clipped, mut c) = (0, cost(&nominal));
+    if let Some(world) = realistic {
+        c = 0.0;
+        for seed in REALISTIC_SEEDS {
+            let f = fly_in(&cascade, vehicle, path, opts, world, seed).ok()?;
+            if f.crash.is_some() || !f.metrics.axes.iter().all(|a| a.mae.is_finite()) {
+                return None;
+            }
+            realistic_clipped += f.clipped_ticks;
+            c += cost(&f) / REALISTIC_SEEDS.len() as f64;
+        }
+    }
+    Some(Evaluation { margin_violation, realistic_clipped, cost: c, nominal, perturbed })
 }
 
 impl Evaluation {
-    /// Whether `self` ranks before `other`: smaller margin violation, then smaller cost.
+    /// Whether `self` ranks before `other`: smaller margin violation, then fewer realistic
+    /// clipped ticks, then smaller cost.
     pub fn better_than(&self, other: &Evaluation) -> bool {
-        (self.margin_violation, self.cost) < (other.margin_violation, other.cost)
+        (self.margin_violation, self.realistic_clipped, self.cost)
+            < (other.margin_violation, other.realistic_clipped, other.cost)
     }
 }
 
@@ -199,10 +256,24 @@ pub fn tune(
     path: &Path,
     opts: &SimOptions,
     max_evals: usize,
+    progress: impl FnMut(usize, usize, f64),
+) -> Result<TuneResult, TuneError> {
+    tune_in(start, knobs, vehicle, path, opts, None, max_evals, progress)
+}
+
+/// As [`tune`], ranking by the flights in a `realistic` world when given (see the module docs).
+pub fn tune_in(
+    start: &RawCascade,
+    knobs: &[Knob],
+    vehicle: &Vehicle,
+    path: &Path,
+    opts: &SimOptions,
+    realistic: Option<&Conditions>,
+    max_evals: usize,
     mut progress: impl FnMut(usize, usize, f64),
 ) -> Result<TuneResult, TuneError> {
     let mut best = start.clone();
-    let mut best_eval = evaluate(&best, vehicle, path, opts).ok_or(TuneError::StartNotClean)?;
+    let mut best_eval = evaluate(&best, vehicle, path, opts, realistic).ok_or(TuneError::StartNotClean)?;
     let start_cost = best_eval.cost;
     let (mut factor, mut order_step) = (1.5f64, 0.1f64);
     let mut evals = 1;
@@ -228,14 +299,14 @@ pub fn tune(
                 let mut cand = best.clone();
                 (knob.set)(&mut cand, next);
                 evals += 1;
-                if let Some(e) = evaluate(&cand, vehicle, path, opts)
+                if let Some(e) = evaluate(&cand, vehicle, path, opts, realistic)
                     && e.better_than(&best_eval)
                 {
                     best = cand;
                     best_eval = e;
                     improved = true;
                 }
-                progress(evals, best_eval.margin_violation, best_eval.cost);
+                progress(evals, best_eval.margin_violation + best_eval.realistic_clipped, best_eval.cost);
             }
         }
         if !improved {

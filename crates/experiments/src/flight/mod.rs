@@ -1,14 +1,22 @@
-//! Flying a controller along a reference: the closed loop of the cascade and the plant, the
-//! desired attitude from flatness, and the paper's error metrics.
+//! Flying a controller along a reference: the closed loop of the controller and the plant under
+//! the flight's [`Conditions`] (the true state or an EKF's estimate, the wind, the flown vehicle),
+//! the desired attitude from flatness, the paper's error metrics and what ends a flight early.
+
+mod in_loop;
+mod metrics;
+
+pub use in_loop::EstimationErrors;
+pub use metrics::{AXES, AxisErrors, Metrics, RotorUse};
 
 use control_pid::{Cascade, CascadeCommand, Controller, FlatModel, flat_state};
 use quad_dynamics::rotation::{euler_from_rotation, wrap_angle};
 use quad_dynamics::state::{block, idx};
 use quad_dynamics::{
-    DynamicsError, MotorModel, Quadcopter, Rk4, SimOptions, StateVector, Trajectory, Vehicle, Wind, simulate,
+    DynamicsError, Quadcopter, Rk4, SimOptions, StateVector, Trajectory, Vehicle, simulate_observed,
 };
 use serde::{Deserialize, Serialize};
 
+use crate::conditions::Conditions;
 use crate::trajectory::Path;
 
 /// Perturbations of a flight, to check that gains do not rely on a perfect simulation.
@@ -26,6 +34,12 @@ impl Default for Perturbation {
     }
 }
 
+impl From<Perturbation> for Conditions {
+    fn from(p: Perturbation) -> Self {
+        Conditions::perturbed(p.latency_s, p.motor_slowdown)
+    }
+}
+
 impl Perturbation {
     /// The perturbation the tuning requires gains to survive: 2 ms latency, 1.5x slower motors.
     pub const ROBUSTNESS: Perturbation = Perturbation { latency_s: 2e-3, motor_slowdown: 1.5 };
@@ -35,47 +49,64 @@ impl Perturbation {
     pub const MARGIN: Perturbation = Perturbation { latency_s: 3e-3, motor_slowdown: 1.5 };
 }
 
-/// Mean absolute error, mean squared error and integral squared error of one axis.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
-pub struct AxisErrors {
-    /// `mean |e|`.
-    pub mae: f64,
-    /// `mean e^2`.
-    pub mse: f64,
-    /// `int e^2 dt` (trapezoid).
-    pub ise: f64,
-    /// `max |e|`.
-    pub max: f64,
+/// Why a flight counts as crashed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CrashReason {
+    /// The vehicle went below the ground plane.
+    Ground,
+    /// Roll or pitch beyond the tilt limit.
+    Tilt,
+    /// A position error beyond the error limit.
+    Error,
+    /// The state stopped being finite.
+    NonFinite,
 }
 
-/// Errors of x, y, z, roll, pitch, yaw.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
-pub struct Metrics {
-    /// Per axis: x, y, z (m), roll, pitch, yaw (rad).
-    pub axes: [AxisErrors; 6],
+/// When and why a flight crashed.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Crash {
+    /// Time of the first violation, s.
+    pub t_s: f64,
+    /// Which limit.
+    pub reason: CrashReason,
 }
 
-/// Names of the axes of [`Metrics`].
-pub const AXES: [&str; 6] = ["x", "y", "z", "roll", "pitch", "yaw"];
+/// The limits beyond which a flight is a crash (an outcome, not an error).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CrashLimits {
+    /// The ground plane, world z, m (contact: z below it).
+    pub ground_z_m: f64,
+    /// Largest |roll| or |pitch|, degrees.
+    pub max_tilt_deg: f64,
+    /// Largest position error on any axis, m.
+    pub max_error_m: f64,
+}
 
-impl Metrics {
-    /// Metrics of error samples `e[k][axis]` taken every `dt` from t = 0.
-    pub fn from_errors(errors: &[[f64; 6]], dt: f64) -> Self {
-        let n = errors.len() as f64;
-        let mut m = Metrics::default();
-        for (a, out) in m.axes.iter_mut().enumerate() {
-            let col = errors.iter().map(|e| e[a]);
-            out.mae = col.clone().map(f64::abs).sum::<f64>() / n;
-            out.mse = col.clone().map(|e| e * e).sum::<f64>() / n;
-            out.max = col.clone().map(f64::abs).fold(0.0, f64::max);
-            out.ise = errors.windows(2).map(|w| 0.5 * dt * (w[0][a].powi(2) + w[1][a].powi(2))).sum();
-        }
-        m
+impl Default for CrashLimits {
+    fn default() -> Self {
+        Self { ground_z_m: 0.0, max_tilt_deg: 90.0, max_error_m: 5.0 }
     }
+}
 
-    /// The largest absolute error of x, y or z over the flight, m.
-    pub fn max_position_axis_error(&self) -> f64 {
-        self.axes[..3].iter().map(|a| a.max).fold(0.0, f64::max)
+impl CrashLimits {
+    /// The first tick that breaks a limit.
+    pub fn first_crash(&self, record: &Trajectory, errors: &[[f64; 6]]) -> Option<Crash> {
+        let tilt = self.max_tilt_deg.to_radians();
+        record.samples.iter().zip(errors).find_map(|(s, e)| {
+            let x = &s.state;
+            let reason = if x[idx::POS + 2] < self.ground_z_m {
+                CrashReason::Ground
+            } else if x[idx::EULER].abs() > tilt || x[idx::EULER + 1].abs() > tilt {
+                CrashReason::Tilt
+            } else if e[..3].iter().any(|v| v.abs() > self.max_error_m) {
+                CrashReason::Error
+            } else {
+                return None;
+            };
+            Some(Crash { t_s: s.t, reason })
+        })
     }
 }
 
@@ -86,23 +117,17 @@ pub struct Flight {
     pub record: Trajectory,
     /// Desired position and attitude at every tick: x, y, z, roll, pitch, yaw.
     pub desired: Vec<[f64; 6]>,
-    /// Error (desired - obtained) at every tick, yaw wrapped to (-pi, pi].
+    /// Error (desired - obtained, true state) at every tick, yaw wrapped to (-pi, pi].
     pub errors: Vec<[f64; 6]>,
     /// Ticks at which the mixer clamped a rotor.
     pub clipped_ticks: usize,
-    /// The metrics of the errors.
+    /// The metrics of the errors and the rotors' use.
     pub metrics: Metrics,
-}
-
-/// The vehicle with its motors slowed by `factor` (time constant times `factor`).
-pub fn slowed(vehicle: &Vehicle, factor: f64) -> Vehicle {
-    let mut v = vehicle.clone();
-    v.motor = match v.motor {
-        MotorModel::None => MotorModel::None,
-        MotorModel::FirstOrder { tau_s } => MotorModel::FirstOrder { tau_s: tau_s * factor },
-        MotorModel::SecondOrder { tau_s, zeta } => MotorModel::SecondOrder { tau_s: tau_s * factor, zeta },
-    };
-    v
+    /// The first violation of [`CrashLimits::default`], if any (the flight is still flown to the
+    /// end; its metrics then mean little).
+    pub crash: Option<Crash>,
+    /// How far the estimate the controller flew on was from the truth (`None`: it read the truth).
+    pub estimation: Option<EstimationErrors>,
 }
 
 /// The desired (x, y, z, roll, pitch, yaw) of a path at `t`: the reference position and the
@@ -114,8 +139,9 @@ pub fn desired_at(model: &FlatModel, path: &Path, t: f64) -> [f64; 6] {
 }
 
 /// Flies `cascade` along `path` on `vehicle` from a hover at the path's start, with RK4 at the
-/// given substep and tick rate of `opts` (its duration is the path's) and the perturbation. The
-/// cascade's own feedforward setting applies (PID+FF: flatness).
+/// given substep and tick rate of `opts` (its duration is the path's) and the perturbation, the
+/// controller reading the true state in still air. The cascade's own feedforward setting applies
+/// (PID+FF: flatness).
 pub fn fly(
     cascade: &Cascade,
     vehicle: &Vehicle,
@@ -123,8 +149,20 @@ pub fn fly(
     opts: &SimOptions,
     perturbation: Perturbation,
 ) -> Result<Flight, DynamicsError> {
+    fly_in(cascade, vehicle, path, opts, &perturbation.into(), 0)
+}
+
+/// As [`fly`], under `conditions` with the flight's `seed` (sensor noise, turbulence).
+pub fn fly_in(
+    cascade: &Cascade,
+    vehicle: &Vehicle,
+    path: &Path,
+    opts: &SimOptions,
+    conditions: &Conditions,
+    seed: u64,
+) -> Result<Flight, DynamicsError> {
     let ff = cascade.feedforward();
-    fly_with(cascade, vehicle, path, opts, perturbation, |t| {
+    fly_guided_in(cascade, vehicle, path, opts, conditions, seed, |t| {
         let r = path.at(t);
         let f = ff.then(|| cascade.flatness_feedforward(&r));
         (r, f)
@@ -139,9 +177,21 @@ pub fn fly_with(
     path: &Path,
     opts: &SimOptions,
     perturbation: Perturbation,
+    guide: impl FnMut(f64) -> (control_pid::FlatOutput, Option<control_pid::Feedforward>),
+) -> Result<Flight, DynamicsError> {
+    fly_guided_in(cascade, vehicle, path, opts, &perturbation.into(), 0, guide)
+}
+
+fn fly_guided_in(
+    cascade: &Cascade,
+    vehicle: &Vehicle,
+    path: &Path,
+    opts: &SimOptions,
+    conditions: &Conditions,
+    seed: u64,
     mut guide: impl FnMut(f64) -> (control_pid::FlatOutput, Option<control_pid::Feedforward>),
 ) -> Result<Flight, DynamicsError> {
-    fly_loop(vehicle, path, opts, perturbation, |x0| {
+    fly_loop(vehicle, path, opts, conditions, seed, |x0| {
         let mut state = cascade.init(x0);
         move |t, x| {
             let (r, ff) = guide(t);
@@ -162,27 +212,52 @@ pub fn fly_controller<C>(
 where
     C: Controller<Reference = f64, Measurement = StateVector, Command = CascadeCommand>,
 {
-    fly_loop(vehicle, path, opts, perturbation, |x0| {
+    fly_controller_in(controller, vehicle, path, opts, &perturbation.into(), 0)
+}
+
+/// As [`fly_controller`], under `conditions` with the flight's `seed`.
+pub fn fly_controller_in<C>(
+    controller: &C,
+    vehicle: &Vehicle,
+    path: &Path,
+    opts: &SimOptions,
+    conditions: &Conditions,
+    seed: u64,
+) -> Result<Flight, DynamicsError>
+where
+    C: Controller<Reference = f64, Measurement = StateVector, Command = CascadeCommand>,
+{
+    fly_loop(vehicle, path, opts, conditions, seed, |x0| {
         let mut state = controller.init(x0);
         move |t, x| controller.update(&mut state, &t, x)
     })
 }
 
-/// The closed loop: `start(x0)` makes the per-tick step `(t, x) -> command` from the first state.
+/// The closed loop: `start(x0)` makes the per-tick step `(t, measured state) -> command` from the
+/// first state. The plant flies `conditions`' flown vehicle; every controller was built for
+/// `vehicle`, and the errors are against the flatness reference of `vehicle`.
 fn fly_loop<S: FnMut(f64, &StateVector) -> CascadeCommand>(
     vehicle: &Vehicle,
     path: &Path,
     opts: &SimOptions,
-    perturbation: Perturbation,
+    conditions: &Conditions,
+    seed: u64,
     start: impl FnOnce(&StateVector) -> S,
 ) -> Result<Flight, DynamicsError> {
-    let plant = Quadcopter::new(slowed(vehicle, perturbation.motor_slowdown));
+    let flown = conditions.config.mismatch.apply(vehicle);
+    let plant = Quadcopter::new(flown);
     let x0 = plant.hover_state(path.start());
-    let opts = SimOptions { duration_s: path.duration(), latency_s: perturbation.latency_s, ..*opts };
+    let latency_s = conditions.config.mismatch.latency_s;
+    let opts = SimOptions { duration_s: path.duration(), latency_s, ..*opts };
+    let wind = conditions.wind(seed, opts.duration_s)?;
     let mut step = start(&x0);
     let mut clipped_ticks = 0;
-    let record = simulate(&plant, &Rk4, &Wind::None, &x0, &opts, |t, x| {
-        let cmd = step(t, x);
+    let mut estimator = conditions.in_loop.as_ref().map(|l| l.start(seed, &x0, plant.vehicle().gravity));
+    let record = simulate_observed(&plant, &Rk4, &wind, &x0, &opts, |tick| {
+        let cmd = match &mut estimator {
+            None => step(tick.t, tick.state),
+            Some(e) => step(tick.t, &e.tick(tick)),
+        };
         clipped_ticks += usize::from(cmd.clipped);
         cmd.rotor_speeds
     })?;
@@ -198,8 +273,12 @@ fn fly_loop<S: FnMut(f64, &StateVector) -> CascadeCommand>(
             std::array::from_fn(|a| if a >= 3 { wrap_angle(d[a] - got[a]) } else { d[a] - got[a] })
         })
         .collect();
-    let metrics = Metrics::from_errors(&errors, 1.0 / opts.tick_hz);
-    Ok(Flight { record, desired, errors, clipped_ticks, metrics })
+    let dt = 1.0 / opts.tick_hz;
+    let mut metrics = Metrics::from_errors(&errors, dt);
+    metrics.rotors = RotorUse::of(&record.samples, plant.vehicle(), dt, clipped_ticks);
+    let crash = CrashLimits::default().first_crash(&record, &errors);
+    let estimation = estimator.map(|e| e.errors());
+    Ok(Flight { record, desired, errors, clipped_ticks, metrics, crash, estimation })
 }
 
 /// Whether a flight is "clean": no rotor clipping and bounded errors (position within `max_pos_m`).
@@ -207,21 +286,4 @@ pub fn is_clean(f: &Flight, max_pos_m: f64) -> bool {
     f.clipped_ticks == 0
         && f.metrics.max_position_axis_error() < max_pos_m
         && f.metrics.axes.iter().all(|a| a.mae.is_finite())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn metrics_of_a_known_signal() {
-        // e = 1 on every axis for 11 samples 0.1 s apart: MAE = MSE = 1, ISE = 1 (one second).
-        let e = vec![[1.0; 6]; 11];
-        let m = Metrics::from_errors(&e, 0.1);
-        for a in m.axes {
-            assert!(
-                (a.mae - 1.0).abs() < 1e-15 && (a.mse - 1.0).abs() < 1e-15 && (a.ise - 1.0).abs() < 1e-12
-            );
-        }
-    }
 }

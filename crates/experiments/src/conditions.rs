@@ -1,0 +1,313 @@
+//! The conditions of a flight: what the controller measures (the true state, or an EKF's estimate
+//! from simulated sensors), the air it flies in (still, constant, sinusoidal, gusts or Dryden
+//! turbulence) and how the flown vehicle differs from the nominal one every controller was built
+//! for (model mismatch). Written as the `[conditions]` section of an experiment config, or a named
+//! entry of the robustness study.
+//!
+//! ```toml
+//! [conditions]
+//! estimator = "ekf"          # "truth" (the controller reads the true state) or "ekf"
+//! sensors = "indoor"         # "indoor": IMU + motion capture; "outdoor": IMU + GNSS + baro
+//! [conditions.wind]
+//! kind = "dryden"
+//! severity = "light"
+//! [conditions.mismatch]
+//! mass_factor = 1.2          # the flown vehicle is 20 % heavier than the controllers think
+//! ```
+//!
+//! Every random part of a flight (sensor noise, turbulence) is drawn from the flight's seed, one
+//! ChaCha stream per source (quad_dynamics::sensors::streams), so that the same seed gives the
+//! same flight and another source's presence changes nothing else.
+
+use estimator::{Ekf, EkfConfig};
+use quad_dynamics::sensors::{Sensors, SensorsConfig};
+use quad_dynamics::{MotorModel, SimOptions, Vehicle, Wind, WindConfig};
+use serde::{Deserialize, Serialize};
+
+/// What the controller flies on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EstimatorKind {
+    /// The true state (today's ideal flights).
+    #[default]
+    Truth,
+    /// The error-state EKF on the simulated sensors.
+    Ekf,
+}
+
+/// A named sensor suite.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SensorProfile {
+    /// IMU at the controller rate and motion capture (position and attitude) at 100 Hz.
+    #[default]
+    Indoor,
+    /// IMU, GNSS-like position and velocity at 10 Hz and a barometer-like altitude.
+    Outdoor,
+}
+
+/// How the flown vehicle differs from the nominal one (every factor 1 and offset 0: identical).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MismatchConfig {
+    /// Factor on the mass, in [0.5, 2].
+    pub mass_factor: f64,
+    /// Factors on the principal inertias, each in [0.5, 2].
+    pub inertia_factor: [f64; 3],
+    /// Factor on the thrust coefficient (battery sag: below 1), in [0.5, 1.5].
+    pub thrust_coeff_factor: f64,
+    /// Factor on the rotor drag-torque coefficient, in [0.5, 1.5].
+    pub torque_coeff_factor: f64,
+    /// Factor on the motor time constant (2: motors twice as slow), in [0.25, 4].
+    pub motor_time_factor: f64,
+    /// Factor on the airframe drag coefficients, in [0, 10].
+    pub drag_factor: f64,
+    /// Centre-of-mass offset from the geometric centre, body FLU, m; each within +-0.05.
+    pub com_offset_m: [f64; 3],
+    /// Per-motor efficiency (thrust and torque per squared speed), each in [0.5, 1.2].
+    pub motor_efficiency: [f64; 4],
+    /// Extra command latency, s, in [0, 0.05].
+    pub latency_s: f64,
+}
+
+impl Default for MismatchConfig {
+    fn default() -> Self {
+        Self {
+            mass_factor: 1.0,
+            inertia_factor: [1.0; 3],
+            thrust_coeff_factor: 1.0,
+            torque_coeff_factor: 1.0,
+            motor_time_factor: 1.0,
+            drag_factor: 1.0,
+            com_offset_m: [0.0; 3],
+            motor_efficiency: [1.0; 4],
+            latency_s: 0.0,
+        }
+    }
+}
+
+/// The `[conditions]` section (every field optional: the default is the ideal world).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct ConditionsConfig {
+    /// A name for tables and file names (`ideal` when empty).
+    pub name: String,
+    /// What the controller flies on.
+    pub estimator: EstimatorKind,
+    /// The sensor suite the EKF reads (ignored with `estimator = "truth"`).
+    pub sensors: SensorProfile,
+    /// Sensor models replacing the profile's, when given.
+    pub sensor_models: Option<SensorsConfig>,
+    /// The filter's settings; matched to the sensors' true noise when absent.
+    pub ekf: Option<EkfConfig>,
+    /// The air.
+    pub wind: WindConfig,
+    /// The flown vehicle against the nominal one.
+    pub mismatch: MismatchConfig,
+}
+
+/// A `[conditions]` value out of range.
+#[derive(Debug, thiserror::Error)]
+pub enum ConditionsError {
+    /// Fields out of range, every one named.
+    #[error("{}", .0.iter().map(|(n, v, e)| format!("`{n}` = {v} is invalid: expected {e}")).collect::<Vec<_>>().join("; "))]
+    Invalid(Vec<(String, String, String)>),
+    /// The sensors, the wind or the flown vehicle are invalid.
+    #[error("conditions: {0}")]
+    Dynamics(#[from] quad_dynamics::DynamicsError),
+    /// The filter's settings are invalid.
+    #[error("conditions.ekf: {0}")]
+    Estimator(#[from] estimator::EstimatorError),
+}
+
+/// The estimator of a flight with its sensors.
+#[derive(Debug, Clone)]
+pub struct InLoop {
+    /// The sensor models (IMU at the controller rate).
+    pub sensors: Sensors,
+    /// The filter.
+    pub ekf: Ekf,
+}
+
+/// Validated conditions: everything of a flight but its seed. The default is the ideal world.
+#[derive(Debug, Clone, Default)]
+pub struct Conditions {
+    /// The config they came from (written beside results).
+    pub config: ConditionsConfig,
+    /// `None`: the controller reads the true state.
+    pub in_loop: Option<InLoop>,
+}
+
+impl MismatchConfig {
+    /// Every field in range, or every one that is not, with its allowed range.
+    fn check(&self, errors: &mut Vec<(String, String, String)>) {
+        let mut range = |name: String, v: f64, lo: f64, hi: f64| {
+            if !(v.is_finite() && v >= lo && v <= hi) {
+                errors.push((
+                    format!("conditions.mismatch.{name}"),
+                    v.to_string(),
+                    format!("in [{lo}, {hi}]"),
+                ));
+            }
+        };
+        range("mass_factor".into(), self.mass_factor, 0.5, 2.0);
+        for (i, f) in self.inertia_factor.iter().enumerate() {
+            range(format!("inertia_factor[{i}]"), *f, 0.5, 2.0);
+        }
+        range("thrust_coeff_factor".into(), self.thrust_coeff_factor, 0.5, 1.5);
+        range("torque_coeff_factor".into(), self.torque_coeff_factor, 0.5, 1.5);
+        range("motor_time_factor".into(), self.motor_time_factor, 0.25, 4.0);
+        range("drag_factor".into(), self.drag_factor, 0.0, 10.0);
+        for (i, c) in self.com_offset_m.iter().enumerate() {
+            range(format!("com_offset_m[{i}]"), *c, -0.05, 0.05);
+        }
+        for (i, e) in self.motor_efficiency.iter().enumerate() {
+            range(format!("motor_efficiency[{i}]"), *e, 0.5, 1.2);
+        }
+        range("latency_s".into(), self.latency_s, 0.0, 0.05);
+    }
+
+    /// The vehicle the plant flies: `nominal` with these factors applied.
+    pub fn apply(&self, nominal: &Vehicle) -> Vehicle {
+        let mut v = nominal.clone();
+        v.mass_kg *= self.mass_factor;
+        for i in 0..3 {
+            v.inertia[i] *= self.inertia_factor[i];
+        }
+        v.thrust_coeff *= self.thrust_coeff_factor;
+        v.drag_torque_coeff *= self.torque_coeff_factor;
+        v.drag_coeff *= self.drag_factor;
+        v.motor = scaled_motor(v.motor, self.motor_time_factor);
+        v.com_offset_m += nalgebra::Vector3::from(self.com_offset_m);
+        for i in 0..4 {
+            v.motor_efficiency[i] *= self.motor_efficiency[i];
+        }
+        v
+    }
+}
+
+/// A motor model with its time constant times `factor`.
+pub fn scaled_motor(motor: MotorModel, factor: f64) -> MotorModel {
+    match motor {
+        MotorModel::None => MotorModel::None,
+        MotorModel::FirstOrder { tau_s } => MotorModel::FirstOrder { tau_s: tau_s * factor },
+        MotorModel::SecondOrder { tau_s, zeta } => MotorModel::SecondOrder { tau_s: tau_s * factor, zeta },
+    }
+}
+
+impl ConditionsConfig {
+    /// The name in tables: the given one, else `ideal` for the default conditions, else `custom`.
+    pub fn label(&self) -> String {
+        if !self.name.is_empty() {
+            self.name.clone()
+        } else if self.is_ideal() {
+            "ideal".into()
+        } else {
+            "custom".into()
+        }
+    }
+
+    /// Whether these are the ideal conditions (the truth, still air, the nominal vehicle).
+    pub fn is_ideal(&self) -> bool {
+        self.estimator == EstimatorKind::Truth
+            && self.wind == WindConfig::None
+            && self.mismatch == MismatchConfig::default()
+    }
+
+    /// The sensor models of these conditions.
+    pub fn sensor_models(&self) -> SensorsConfig {
+        self.sensor_models.clone().unwrap_or_else(|| match self.sensors {
+            SensorProfile::Indoor => SensorsConfig::indoor(),
+            SensorProfile::Outdoor => SensorsConfig::outdoor(),
+        })
+    }
+}
+
+impl Conditions {
+    /// Validates `config` for flights at the rates of `sim` of `nominal` (the IMU runs at the
+    /// controller rate), reporting every invalid field.
+    pub fn new(
+        config: ConditionsConfig,
+        sim: &SimOptions,
+        nominal: &Vehicle,
+    ) -> Result<Self, ConditionsError> {
+        let mut errors = Vec::new();
+        config.mismatch.check(&mut errors);
+        if !errors.is_empty() {
+            return Err(ConditionsError::Invalid(errors));
+        }
+        config.mismatch.apply(nominal).validate()?;
+        // The wind is checked now (with a placeholder seed and a short realisation); each flight
+        // draws its own.
+        wind_of(&config.wind, 0, 1.0)?;
+        let in_loop = match config.estimator {
+            EstimatorKind::Truth => None,
+            EstimatorKind::Ekf => {
+                let models = config.sensor_models();
+                let sensors = Sensors::new(&models, sim.tick_hz)?;
+                let ekf_cfg =
+                    config.ekf.clone().unwrap_or_else(|| EkfConfig::matched(&models, nominal.gravity));
+                Some(InLoop { sensors, ekf: Ekf::new(ekf_cfg)? })
+            }
+        };
+        Ok(Self { config, in_loop })
+    }
+
+    /// The ideal world with the old-style perturbation: extra latency and slower motors.
+    pub fn perturbed(latency_s: f64, motor_slowdown: f64) -> Self {
+        let mismatch = MismatchConfig { latency_s, motor_time_factor: motor_slowdown, ..Default::default() };
+        Self { config: ConditionsConfig { mismatch, ..Default::default() }, in_loop: None }
+    }
+
+    /// The wind of a flight of `duration_s` with `seed`.
+    pub fn wind(&self, seed: u64, duration_s: f64) -> Result<Wind, quad_dynamics::DynamicsError> {
+        wind_of(&self.config.wind, seed, duration_s)
+    }
+}
+
+/// The wind of a flight: the config's, with random winds drawn from the flight's seed (added to
+/// the config's own seed) and a Dryden realisation covering the flight.
+pub fn wind_of(
+    cfg: &WindConfig,
+    flight_seed: u64,
+    duration_s: f64,
+) -> Result<Wind, quad_dynamics::DynamicsError> {
+    let mut cfg = cfg.clone();
+    match &mut cfg {
+        WindConfig::Dryden { seed, duration_s: d, .. } => {
+            *seed = seed.wrapping_add(flight_seed);
+            *d = d.max(duration_s + 1.0);
+        }
+        WindConfig::Gusts { seed, .. } => *seed = seed.wrapping_add(flight_seed),
+        _ => {}
+    }
+    Wind::try_from(cfg)
+}
+
+/// Dryden turbulence at `wind_speed_6m_m_s` with the other settings of `like` when it is a Dryden
+/// wind, else the defaults.
+pub fn dryden_at(like: &WindConfig, wind_speed_6m_m_s: f64) -> WindConfig {
+    use quad_dynamics::turbulence::{DEFAULT_ALTITUDE_M, DEFAULT_DURATION_S, DEFAULT_SAMPLE_S};
+    match like {
+        WindConfig::Dryden { altitude_m, mean_m_s, duration_s, sample_s, seed, .. } => WindConfig::Dryden {
+            severity: None,
+            wind_speed_6m_m_s: Some(wind_speed_6m_m_s),
+            altitude_m: *altitude_m,
+            airspeed_m_s: None,
+            mean_m_s: *mean_m_s,
+            duration_s: *duration_s,
+            sample_s: *sample_s,
+            seed: *seed,
+        },
+        _ => WindConfig::Dryden {
+            severity: None,
+            wind_speed_6m_m_s: Some(wind_speed_6m_m_s),
+            altitude_m: DEFAULT_ALTITUDE_M,
+            airspeed_m_s: None,
+            mean_m_s: [0.0; 3],
+            duration_s: DEFAULT_DURATION_S,
+            sample_s: DEFAULT_SAMPLE_S,
+            seed: 0,
+        },
+    }
+}

@@ -1,0 +1,106 @@
+//! The estimator in the loop: at every tick the IMU is sampled from the true state and its
+//! derivative, the EKF predicts with it and corrects with every aiding fix that is due, and the
+//! controller reads the estimate. Only the metrics read the true state.
+
+use estimator::{Ekf, EkfState, Estimator, InitialBelief};
+use nalgebra::{UnitQuaternion, Vector3};
+use quad_dynamics::sensors::{Measurement, SensorState, Sensors};
+use quad_dynamics::state::{block, idx};
+use quad_dynamics::{StateVector, Tick};
+use serde::{Deserialize, Serialize};
+
+use crate::conditions::InLoop;
+
+/// How far the estimate was from the truth over a flight (at the controller's ticks).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+pub struct EstimationErrors {
+    /// Root mean square of the position error norm, m.
+    pub position_rms_m: f64,
+    /// Largest position error norm, m.
+    pub position_max_m: f64,
+    /// Root mean square of the velocity error norm, m/s.
+    pub velocity_rms_m_s: f64,
+    /// Root mean square of the attitude error angle, rad.
+    pub attitude_rms_rad: f64,
+    /// Largest attitude error angle, rad.
+    pub attitude_max_rad: f64,
+}
+
+/// One flight's estimator: the sensors' and the filter's state, and the error sums.
+pub(super) struct Running<'a> {
+    sensors: &'a Sensors,
+    ekf: &'a Ekf,
+    sensor_state: SensorState,
+    filter: EkfState,
+    fixes: Vec<Measurement>,
+    gravity: f64,
+    sums: [f64; 3],
+    max: [f64; 2],
+    ticks: usize,
+}
+
+impl InLoop {
+    /// Starts the sensors from `seed` and the filter at the true initial state `x0` (unknown
+    /// biases: zero, with the filter's initial uncertainty).
+    pub(super) fn start(&self, seed: u64, x0: &StateVector, gravity: f64) -> Running<'_> {
+        let e = block(x0, idx::EULER);
+        let belief = InitialBelief {
+            t: 0.0,
+            position: block(x0, idx::POS),
+            velocity: block(x0, idx::VEL),
+            attitude: UnitQuaternion::from_euler_angles(e.x, e.y, e.z),
+            accel_bias: Vector3::zeros(),
+            gyro_bias: Vector3::zeros(),
+        };
+        Running {
+            sensors: &self.sensors,
+            ekf: &self.ekf,
+            sensor_state: self.sensors.start(seed),
+            filter: self.ekf.init(&belief),
+            fixes: Vec::with_capacity(8),
+            gravity,
+            sums: [0.0; 3],
+            max: [0.0; 2],
+            ticks: 0,
+        }
+    }
+}
+
+impl Running<'_> {
+    /// One tick: sense, predict, correct; the estimate as the state the controller reads.
+    pub(super) fn tick(&mut self, tick: &Tick<'_>) -> StateVector {
+        let (t, x) = (tick.t, tick.state);
+        let imu = self.sensors.imu(&mut self.sensor_state, t, x, &tick.derivative(), self.gravity);
+        self.ekf.predict(&mut self.filter, &imu);
+        self.fixes.clear();
+        self.sensors.measure(&mut self.sensor_state, t, x, &mut self.fixes);
+        for m in &self.fixes {
+            self.ekf.correct(&mut self.filter, m);
+        }
+        let est = self.ekf.estimate(&self.filter);
+        let e = block(x, idx::EULER);
+        let truth = UnitQuaternion::from_euler_angles(e.x, e.y, e.z);
+        let dp = (est.position - block(x, idx::POS)).norm();
+        let dv = (est.velocity - block(x, idx::VEL)).norm();
+        let da = est.attitude.angle_to(&truth);
+        self.sums[0] += dp * dp;
+        self.sums[1] += dv * dv;
+        self.sums[2] += da * da;
+        self.max[0] = self.max[0].max(dp);
+        self.max[1] = self.max[1].max(da);
+        self.ticks += 1;
+        est.to_state_vector()
+    }
+
+    /// The error summary of the flight so far.
+    pub(super) fn errors(&self) -> EstimationErrors {
+        let n = self.ticks.max(1) as f64;
+        EstimationErrors {
+            position_rms_m: (self.sums[0] / n).sqrt(),
+            position_max_m: self.max[0],
+            velocity_rms_m_s: (self.sums[1] / n).sqrt(),
+            attitude_rms_rad: (self.sums[2] / n).sqrt(),
+            attitude_max_rad: self.max[1],
+        }
+    }
+}

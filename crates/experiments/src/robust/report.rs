@@ -1,0 +1,415 @@
+//! The robustness study's report: per condition and controller, the mean and 95 % confidence
+//! interval over seeds of the position and attitude MAE, the largest error, the crashes, the
+//! rotor energy, and the ratio to the same controller's flight in the reference condition (the
+//! study's first); the sweeps as figures.
+//!
+//! Statistics are over the flights that did not crash; crashed flights are counted, never
+//! averaged. The interval is Student's: `mean +- t(0.975, n-1) s / sqrt(n)`.
+
+use plotters::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::{ControllerId, FlightOutcome, FlightRecord, PinnRecord, RobustConfig};
+use crate::figures::FigureError;
+
+/// The mean of a sample and the half-width of its 95 % confidence interval.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+pub struct Stat {
+    /// Sample size.
+    pub n: usize,
+    /// Mean.
+    pub mean: f64,
+    /// Half-width of the 95 % interval (NaN below two samples).
+    pub ci95: f64,
+}
+
+impl Stat {
+    /// The statistics of `values` (summed in the given order).
+    pub fn of(values: &[f64]) -> Self {
+        let n = values.len();
+        if n == 0 {
+            return Self { n, mean: f64::NAN, ci95: f64::NAN };
+        }
+        let mean = values.iter().sum::<f64>() / n as f64;
+        if n < 2 {
+            return Self { n, mean, ci95: f64::NAN };
+        }
+        let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
+        Self { n, mean, ci95: student_t975(n - 1) * (var / n as f64).sqrt() }
+    }
+}
+
+/// The 0.975 quantile of Student's t with `dof` degrees of freedom: the standard table to 10
+/// degrees of freedom, beyond it the Cornish-Fisher expansion about the normal quantile (within
+/// 1e-3 of the tables there).
+pub fn student_t975(dof: usize) -> f64 {
+    const TABLE: [f64; 11] =
+        [f64::NAN, 12.7062, 4.3027, 3.1824, 2.7764, 2.5706, 2.4469, 2.3646, 2.3060, 2.2622, 2.2281];
+    match dof {
+        0..=10 => TABLE[dof],
+        _ => {
+            let (z, v) = (1.959_963_984_540_054_f64, dof as f64);
+            z + (z.powi(3) + z) / (4.0 * v)
+                + (5.0 * z.powi(5) + 16.0 * z.powi(3) + 3.0 * z) / (96.0 * v * v)
+                + (3.0 * z.powi(7) + 19.0 * z.powi(5) + 17.0 * z.powi(3) - 15.0 * z) / (384.0 * v.powi(3))
+        }
+    }
+}
+
+/// One condition and controller over the seeds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Cell {
+    /// The condition.
+    pub condition: String,
+    /// The controller's name in tables.
+    pub controller: String,
+    /// Flights recorded.
+    pub flights: usize,
+    /// Of which crashed.
+    pub crashed: usize,
+    /// Mean of the x, y, z MAEs, m.
+    pub position_mae_m: Stat,
+    /// Mean of the roll, pitch, yaw MAEs, rad.
+    pub attitude_mae_rad: Stat,
+    /// The largest position error of any axis over every flight that did not crash, m.
+    pub max_position_error_m: f64,
+    /// Rotor energy, J.
+    pub energy_j: Stat,
+    /// Time saturated, s.
+    pub saturated_s: Stat,
+    /// RMS of the estimator's position error, m (absent with the truth in the loop).
+    pub estimate_position_rms_m: Option<Stat>,
+    /// Position MAE over the same controller's in the reference condition.
+    pub position_vs_reference: Option<f64>,
+    /// Attitude MAE over the same controller's in the reference condition.
+    pub attitude_vs_reference: Option<f64>,
+}
+
+/// The report of a study directory.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Report {
+    /// The reference condition (the study's first).
+    pub reference: String,
+    /// Conditions in study order.
+    pub conditions: Vec<String>,
+    /// Controllers in study order (names).
+    pub controllers: Vec<String>,
+    /// Every cell, condition-major.
+    pub cells: Vec<Cell>,
+    /// Flights the study lists but the directory does not hold.
+    pub missing: usize,
+    /// The PINN trainings: name and status.
+    pub pinns: Vec<(String, String)>,
+}
+
+/// The name of a controller in tables.
+pub fn controller_name(c: &ControllerId) -> String {
+    match c {
+        ControllerId::Baseline(n) => n.clone(),
+        ControllerId::Pinn { optimizer, cascade } => format!("PINN ({}) in {cascade}", optimizer.label()),
+    }
+}
+
+/// Aggregates the records of a study. `conditions` and `controllers` give the order (from
+/// [`super::Study`]); records of conditions not listed are ignored.
+pub fn build(
+    conditions: &[String],
+    controllers: &[ControllerId],
+    seeds: usize,
+    pinns: &[PinnRecord],
+    flights: &[FlightRecord],
+) -> Report {
+    let mut cells = Vec::new();
+    let mut missing = 0;
+    for cond in conditions {
+        for ctl in controllers {
+            let recs: Vec<&FlightRecord> =
+                flights.iter().filter(|r| &r.condition == cond && &r.controller == ctl).collect();
+            let untrained = matches!(ctl, ControllerId::Pinn { optimizer, .. } if !pinns.iter().any(|p| p.optimizer == *optimizer && p.row.trained()));
+            if !untrained {
+                missing += seeds.saturating_sub(recs.len());
+            }
+            let ok: Vec<&FlightRecord> =
+                recs.iter().copied().filter(|r| r.outcome == FlightOutcome::Ok).collect();
+            let metric = |f: &dyn Fn(&FlightRecord) -> f64| -> Vec<f64> { ok.iter().map(|r| f(r)).collect() };
+            let m = |r: &FlightRecord| r.metrics.expect("a flight that did not crash has metrics");
+            let est: Vec<f64> = ok.iter().filter_map(|r| r.estimation.map(|e| e.position_rms_m)).collect();
+            cells.push(Cell {
+                condition: cond.clone(),
+                controller: controller_name(ctl),
+                flights: recs.len(),
+                crashed: recs.len() - ok.len(),
+                position_mae_m: Stat::of(&metric(&|r| m(r).position_mae())),
+                attitude_mae_rad: Stat::of(&metric(&|r| m(r).attitude_mae())),
+                max_position_error_m: metric(&|r| m(r).max_position_axis_error())
+                    .into_iter()
+                    .fold(f64::NAN, f64::max),
+                energy_j: Stat::of(&metric(&|r| m(r).rotors.energy_j)),
+                saturated_s: Stat::of(&metric(&|r| m(r).rotors.saturated_s)),
+                estimate_position_rms_m: (!est.is_empty()).then(|| Stat::of(&est)),
+                position_vs_reference: None,
+                attitude_vs_reference: None,
+            });
+        }
+    }
+    let reference = conditions.first().cloned().unwrap_or_default();
+    let refs: Vec<(String, f64, f64)> = cells
+        .iter()
+        .filter(|c| c.condition == reference)
+        .map(|c| (c.controller.clone(), c.position_mae_m.mean, c.attitude_mae_rad.mean))
+        .collect();
+    for c in &mut cells {
+        if let Some((_, p, a)) = refs.iter().find(|r| r.0 == c.controller) {
+            c.position_vs_reference = Some(c.position_mae_m.mean / p).filter(|v| v.is_finite());
+            c.attitude_vs_reference = Some(c.attitude_mae_rad.mean / a).filter(|v| v.is_finite());
+        }
+    }
+    Report {
+        reference,
+        conditions: conditions.to_vec(),
+        controllers: controllers.iter().map(controller_name).collect(),
+        cells,
+        missing,
+        pinns: pinns
+            .iter()
+            .map(|p| (format!("PINN ({})", p.optimizer.label()), p.row.status.clone()))
+            .collect(),
+    }
+}
+
+fn pm(s: &Stat, scale: f64, digits: usize) -> String {
+    if s.n == 0 {
+        "-".into()
+    } else if s.ci95.is_nan() {
+        format!("{:.*}", digits, s.mean * scale)
+    } else {
+        format!("{:.*} ± {:.*}", digits, s.mean * scale, digits, s.ci95 * scale)
+    }
+}
+
+fn ratio(r: Option<f64>) -> String {
+    r.map_or("-".into(), |v| if v >= 10.0 { format!("{v:.0}x") } else { format!("{v:.2}x") })
+}
+
+impl Report {
+    /// The tables in Markdown: one row per condition and controller.
+    pub fn markdown(&self) -> String {
+        let mut s = String::new();
+        if self.missing > 0 {
+            s += &format!("**{} flights of the study are missing from the directory.**\n\n", self.missing);
+        }
+        for (name, status) in &self.pinns {
+            if status != "ok" {
+                s += &format!("{name} was not flown: {status}\n\n");
+            }
+        }
+        s += &format!(
+            "Mean ± 95 % confidence half-width over the seeds that did not crash; `vs {}`: the ratio of the \
+             mean MAE to the same controller's in `{}`.\n\n",
+            self.reference, self.reference
+        );
+        s += "| condition | controller | crashed | position MAE (cm) | attitude MAE (mrad) | max position error (cm) | energy (J) | saturated (s) | estimate position RMS (cm) | position vs ref | attitude vs ref |\n";
+        s += "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n";
+        for c in &self.cells {
+            s += &format!(
+                "| {} | {} | {}/{} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
+                c.condition,
+                c.controller,
+                c.crashed,
+                c.flights,
+                pm(&c.position_mae_m, 100.0, 3),
+                pm(&c.attitude_mae_rad, 1000.0, 2),
+                if c.max_position_error_m.is_nan() {
+                    "-".into()
+                } else {
+                    format!("{:.2}", c.max_position_error_m * 100.0)
+                },
+                pm(&c.energy_j, 1.0, 0),
+                pm(&c.saturated_s, 1.0, 3),
+                c.estimate_position_rms_m.as_ref().map_or("-".into(), |e| pm(e, 100.0, 2)),
+                ratio(c.position_vs_reference),
+                ratio(c.attitude_vs_reference),
+            );
+        }
+        s
+    }
+
+    /// The cells as CSV (SI units).
+    pub fn csv(&self) -> String {
+        let mut s = String::from(
+            "condition,controller,flights,crashed,position_mae_m,position_mae_ci95_m,attitude_mae_rad,attitude_mae_ci95_rad,max_position_error_m,energy_j,energy_ci95_j,saturated_s,estimate_position_rms_m,position_vs_reference,attitude_vs_reference\n",
+        );
+        let opt = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v:?}"));
+        for c in &self.cells {
+            s += &format!(
+                "\"{}\",\"{}\",{},{},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{},{},{}\n",
+                c.condition,
+                c.controller,
+                c.flights,
+                c.crashed,
+                c.position_mae_m.mean,
+                c.position_mae_m.ci95,
+                c.attitude_mae_rad.mean,
+                c.attitude_mae_rad.ci95,
+                c.max_position_error_m,
+                c.energy_j.mean,
+                c.energy_j.ci95,
+                c.saturated_s.mean,
+                opt(c.estimate_position_rms_m.map(|e| e.mean)),
+                opt(c.position_vs_reference),
+                opt(c.attitude_vs_reference),
+            );
+        }
+        s
+    }
+
+    /// The figure of one sweep: position and attitude MAE against the swept value, one line per
+    /// controller with its 95 % interval as a band, log scale. `points[i] = (condition, value)`.
+    pub fn sweep_figure(
+        &self,
+        title: &str,
+        x_label: &str,
+        points: &[(String, f64)],
+    ) -> Result<String, FigureError> {
+        let e = |m: &dyn std::fmt::Debug| FigureError { figure: "a sweep figure", message: format!("{m:?}") };
+        let mut svg = String::new();
+        {
+            let root = SVGBackend::with_string(&mut svg, (1400, 520)).into_drawing_area();
+            root.fill(&WHITE).map_err(|x| e(&x))?;
+            let root = root.titled(title, ("sans-serif", 22)).map_err(|x| e(&x))?;
+            let panels = root.split_evenly((1, 2));
+            let (x0, x1) =
+                points.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p.1), b.max(p.1)));
+            let pad = ((x1 - x0) * 0.05).max(1e-6);
+            for (k, panel) in panels.iter().enumerate() {
+                let (label, scale) =
+                    if k == 0 { ("position MAE (m)", 1.0) } else { ("attitude MAE (rad)", 1.0) };
+                let pick = |c: &Cell| if k == 0 { c.position_mae_m } else { c.attitude_mae_rad };
+                // Each controller's (value, lo, mean, hi) at the points it flew without crashing.
+                let lines: Vec<(String, Vec<Band>)> = self
+                    .controllers
+                    .iter()
+                    .map(|ctl| {
+                        let pts = points
+                            .iter()
+                            .filter_map(|(cond, v)| {
+                                let c = self
+                                    .cells
+                                    .iter()
+                                    .find(|c| &c.condition == cond && &c.controller == ctl)?;
+                                let s = pick(c);
+                                (s.n > 0 && s.mean > 0.0).then(|| {
+                                    let h = if s.ci95.is_nan() { 0.0 } else { s.ci95 };
+                                    (
+                                        *v,
+                                        ((s.mean - h).max(s.mean * 0.1)) * scale,
+                                        s.mean * scale,
+                                        (s.mean + h) * scale,
+                                    )
+                                })
+                            })
+                            .collect();
+                        (ctl.clone(), pts)
+                    })
+                    .collect();
+                let all = lines.iter().flat_map(|l| l.1.iter().flat_map(|p| [p.1, p.3]));
+                let (lo, hi) = all.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
+                let (lo, hi) = if lo.is_finite() { (lo / 1.5, hi * 1.5) } else { (1e-6, 1.0) };
+                let mut chart = ChartBuilder::on(panel)
+                    .margin(12)
+                    .x_label_area_size(40)
+                    .y_label_area_size(70)
+                    .build_cartesian_2d((x0 - pad)..(x1 + pad), (lo..hi).log_scale())
+                    .map_err(|x| e(&x))?;
+                chart.configure_mesh().x_desc(x_label).y_desc(label).draw().map_err(|x| e(&x))?;
+                for (i, (name, pts)) in lines.iter().enumerate() {
+                    let color = crate::figures::color(i);
+                    let mut band: Vec<(f64, f64)> = pts.iter().map(|p| (p.0, p.3)).collect();
+                    band.extend(pts.iter().rev().map(|p| (p.0, p.1)));
+                    if band.len() >= 3 {
+                        chart
+                            .draw_series(std::iter::once(Polygon::new(band, color.mix(0.15))))
+                            .map_err(|x| e(&x))?;
+                    }
+                    chart
+                        .draw_series(LineSeries::new(pts.iter().map(|p| (p.0, p.2)), color.stroke_width(2)))
+                        .map_err(|x| e(&x))?
+                        .label(name.clone())
+                        .legend(move |(x, y)| {
+                            PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+                        });
+                    chart
+                        .draw_series(pts.iter().map(|p| Circle::new((p.0, p.2), 3, color.filled())))
+                        .map_err(|x| e(&x))?;
+                }
+                chart
+                    .configure_series_labels()
+                    .background_style(WHITE.mix(0.8))
+                    .border_style(BLACK)
+                    .position(SeriesLabelPosition::UpperLeft)
+                    .draw()
+                    .map_err(|x| e(&x))?;
+            }
+            root.present().map_err(|x| e(&x))?;
+        }
+        Ok(svg)
+    }
+}
+
+/// One point of a sweep figure's line: `(value, lower, mean, upper)`.
+type Band = (f64, f64, f64, f64);
+
+/// A sweep of a study file: its name, the x axis label, and `(condition, value)` per point.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SweepPoints {
+    /// The sweep's name.
+    pub name: String,
+    /// The x axis label.
+    pub label: &'static str,
+    /// `(condition name, value)` per point.
+    pub points: Vec<(String, f64)>,
+}
+
+/// The sweeps of a study file.
+pub fn sweeps(cfg: &RobustConfig) -> Vec<SweepPoints> {
+    cfg.sweep
+        .iter()
+        .map(|s| SweepPoints {
+            name: s.name.clone(),
+            label: s.parameter.label(),
+            points: s.values.iter().map(|v| (format!("{}={v}", s.name), *v)).collect(),
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn student_quantiles_match_the_tables() {
+        // t(0.975) from the standard tables.
+        for (dof, t) in [
+            (1, 12.706),
+            (3, 3.182),
+            (10, 2.228),
+            (11, 2.201),
+            (15, 2.131),
+            (19, 2.093),
+            (30, 2.042),
+            (1000, 1.962),
+        ] {
+            assert!((student_t975(dof) - t).abs() < 1e-3, "dof {dof}: {} vs {t}", student_t975(dof));
+        }
+    }
+
+    #[test]
+    fn stat_of_a_known_sample() {
+        // 1, 2, 3: mean 2, s = 1, half-width t(2) / sqrt(3).
+        let s = Stat::of(&[1.0, 2.0, 3.0]);
+        assert_eq!(s.mean, 2.0);
+        assert!((s.ci95 - 4.3027 / 3f64.sqrt()).abs() < 1e-12);
+        assert!(Stat::of(&[1.0]).ci95.is_nan());
+        assert!(Stat::of(&[]).mean.is_nan());
+    }
+}
