@@ -158,6 +158,12 @@ hidden = [12, 12]
 sweep_lr = [1e-6, 1e-4]
 sweep_per_decade = 1
 sweep_epochs = 10
+
+[conditions]
+name = "indoor-ekf-light"
+estimator = "ekf"
+sensors = "indoor"
+wind = { kind = "dryden", severity = "light" }
 "#;
 
 #[test]
@@ -171,7 +177,15 @@ fn run_writes_tables_config_and_trajectories() {
     let table = String::from_utf8_lossy(&o.stdout);
     for model in ["PID (pid-tuned)", "PID+FF (pidff-tuned)", "PINN (Adam)", "PINN (GLFGD)"] {
         assert!(table.contains(model), "{model} missing from:\n{table}");
+        // Every controller flies in the ideal world and in the realistic conditions.
+        for world in ["ideal", "indoor-ekf-light"] {
+            assert!(
+                table.contains(&format!("| {model} | {world} |")),
+                "{model} in {world} missing:\n{table}"
+            );
+        }
     }
+    assert!(table.contains("### Rotors and estimate"), "{table}");
     let run = std::fs::read_dir(&out).unwrap().next().unwrap().unwrap().path();
     for f in [
         "summary.md",
@@ -186,7 +200,7 @@ fn run_writes_tables_config_and_trajectories() {
         assert!(run.join(f).is_file(), "{f} missing in {}", run.display());
     }
     let csv = std::fs::read_to_string(run.join("metrics.csv")).unwrap();
-    assert!(csv.lines().filter(|l| l.contains("PID (pid-tuned)")).count() == 6, "{csv}");
+    assert!(csv.lines().filter(|l| l.contains("PID (pid-tuned)")).count() == 12, "{csv}");
     let meta: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(run.join("metrics.json")).unwrap()).unwrap();
     assert_eq!(meta["seed"], 0);
@@ -203,6 +217,7 @@ fn run_writes_tables_config_and_trajectories() {
     assert!(f.status.success(), "{}", stderr(&f));
     assert!(stderr(&f).contains("PINN controller around"), "{}", stderr(&f));
     let row = meta["rows"].as_array().unwrap().iter().find(|r| r["model"] == "PINN (Adam)").unwrap();
+    assert_eq!(row["condition"], "ideal");
     let mae_x = row["metrics"]["axes"][0]["mae"].as_f64().unwrap();
     let table = String::from_utf8_lossy(&f.stdout);
     assert!(table.contains(&format!("| x | {mae_x:.4e} |")), "{mae_x:.4e} not in\n{table}");
@@ -235,4 +250,106 @@ fn run_rejects_bad_configs_before_any_work() {
         expect_error(&["run", cfg.to_str().unwrap(), "--out-dir", dir.join("r").to_str().unwrap()], needles);
         assert!(!dir.join("r").exists(), "nothing written for a bad config");
     }
+}
+
+#[test]
+fn fly_options_choose_the_conditions_and_bad_ones_name_the_field() {
+    let table = |o: &Output| String::from_utf8_lossy(&o.stdout).into_owned();
+    let ideal = quadpinn(&["fly", "--controller", "configs/controllers/pid-realistic.toml"]);
+    assert!(ideal.status.success(), "{}", stderr(&ideal));
+    let ekf = |seed: &str| {
+        quadpinn(&[
+            "fly",
+            "--controller",
+            "configs/controllers/pid-realistic.toml",
+            "--estimator",
+            "ekf",
+            "--turbulence",
+            "light",
+            "--seed",
+            seed,
+        ])
+    };
+    let (a, b, c) = (ekf("3"), ekf("3"), ekf("4"));
+    assert!(a.status.success(), "{}", stderr(&a));
+    assert_ne!(table(&a), table(&ideal), "the conditions change the flight");
+    assert_eq!(table(&a), table(&b), "same seed, same flight");
+    assert_ne!(table(&a), table(&c), "another seed, another flight");
+    expect_error(&["fly", "--mass-factor", "3"], &["conditions.mismatch.mass_factor", "[0.5, 2]"]);
+    expect_error(&["fly", "--latency-s", "0.2"], &["conditions.mismatch.latency_s", "[0, 0.05]"]);
+}
+
+/// A study small enough for CI: the default study's file with a 14 s star, a tiny PINN, 2 seeds.
+fn tiny_study(dir: &std::path::Path) -> PathBuf {
+    let text = include_str!("../configs/robust.toml");
+    let head = &text[..text.find("# The first condition").unwrap()]
+        .replace("initial_hover_s = 2.0", "initial_hover_s = 0.5")
+        .replace("leg_s = 3.64", "leg_s = 2.5")
+        .replace("pause_s = 1.0", "pause_s = 0.2")
+        .replace("epochs = 10000", "epochs = 20")
+        .replace("points = 256", "points = 16")
+        .replace("hidden = [128, 128, 128, 128, 128, 128]", "hidden = [8, 8]")
+        .replace("seeds = 20", "seeds = 2");
+    let file = dir.join("study.toml");
+    let conditions = r#"
+[[condition]]
+name = "ideal"
+
+[[condition]]
+name = "indoor-ekf"
+estimator = "ekf"
+
+[[sweep]]
+name = "mass"
+base = "ideal"
+parameter = "mass_factor"
+values = [0.9, 1.1]
+"#;
+    std::fs::write(&file, format!("{head}{conditions}")).unwrap();
+    file
+}
+
+#[test]
+fn robust_runs_a_study_resumes_it_and_writes_its_report() {
+    let dir = scratch("robust");
+    let study = tiny_study(&dir);
+    let out = dir.join("out");
+    let args = |extra: &[&str]| {
+        let mut a = vec!["robust", study.to_str().unwrap(), "--out", out.to_str().unwrap(), "--jobs", "2"];
+        a.extend_from_slice(extra);
+        quadpinn(&a)
+    };
+    let o = args(&[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // 4 conditions x (5 baselines + 1 PINN in 2 cascades) x 2 seeds.
+    assert_eq!(std::fs::read_dir(out.join("flights")).unwrap().count(), 4 * 7 * 2);
+    let md = std::fs::read_to_string(out.join("report/robustness.md")).unwrap();
+    for needle in [
+        "| ideal | pid-tuned |",
+        "| indoor-ekf | pid-realistic |",
+        "PINN (Adam) in pid-realistic",
+        "mass=1.1",
+    ] {
+        assert!(md.contains(needle), "`{needle}` missing:\n{md}");
+    }
+    assert!(out.join("report/sweep_mass.svg").is_file() && out.join("report/robustness.csv").is_file());
+    // A finished directory is not overwritten; --resume flies nothing and keeps the report.
+    let again = args(&[]);
+    assert!(!again.status.success() && stderr(&again).contains("--resume"), "{}", stderr(&again));
+    let resumed = args(&["--resume"]);
+    assert!(resumed.status.success(), "{}", stderr(&resumed));
+    assert!(stderr(&resumed).contains("flew 0 flights"), "{}", stderr(&resumed));
+    assert_eq!(std::fs::read_to_string(out.join("report/robustness.md")).unwrap(), md);
+    // Bad studies are refused before any work, naming the field.
+    let bad = dir.join("bad.toml");
+    std::fs::write(
+        &bad,
+        std::fs::read_to_string(&study).unwrap().replace("values = [0.9, 1.1]", "values = [0.9, 9.0]"),
+    )
+    .unwrap();
+    expect_error(
+        &["robust", bad.to_str().unwrap(), "--out", dir.join("x").to_str().unwrap()],
+        &["mass_factor", "[0.5, 2]"],
+    );
+    assert!(!dir.join("x").exists());
 }

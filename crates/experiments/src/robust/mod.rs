@@ -643,18 +643,45 @@ pub fn run_study(
             .filter(|k| !out.join("pinns").join(format!("{}.json", k.name())).exists())
             .collect();
         progress(StudyEvent::Training { train: need.len(), loaded: kinds.len() - need.len() });
-        need.par_iter()
-            .map(|&kind| {
-                let row = study.train_pinn(kind)?;
-                if let Some(w) = &row.weights {
-                    write_bytes(&out.join("weights").join(format!("{}.txt", kind.name())), w.as_bytes())?;
-                }
-                progress(StudyEvent::Trained(format!("PINN ({}): {}", kind.label(), row.status)));
-                let rec = PinnRecord { optimizer: kind, row };
-                write_bytes(&out.join("pinns").join(format!("{}.json", kind.name())), &json(&rec))?;
-                Ok(())
-            })
-            .collect::<Result<Vec<()>, StudyError>>()?;
+        progress(StudyEvent::Flights { todo: todo.len(), skipped });
+        let fly = |units: &[&FlightUnit], pinns: &[(ControllerId, PinnController)]| {
+            units
+                .par_iter()
+                .map(|unit| {
+                    let rec = study.fly_unit(unit, pinns)?;
+                    if let Some(rec) = &rec {
+                        write_bytes(&flights_dir.join(format!("{}.json", rec.id)), &json(rec))?;
+                    }
+                    progress(StudyEvent::Flown);
+                    Ok(usize::from(rec.is_some()))
+                })
+                .collect::<Result<Vec<usize>, StudyError>>()
+                .map(|v| v.into_iter().sum::<usize>())
+        };
+        let (baselines, pinn_units): (Vec<&FlightUnit>, Vec<&FlightUnit>) =
+            todo.iter().partition(|u| matches!(u.controller, ControllerId::Baseline(_)));
+        // The PINNs train while the baselines fly (a training is one long task on one thread).
+        let (trained, flown_baselines) = rayon::join(
+            || {
+                need.par_iter()
+                    .map(|&kind| {
+                        let row = study.train_pinn(kind)?;
+                        if let Some(w) = &row.weights {
+                            write_bytes(
+                                &out.join("weights").join(format!("{}.txt", kind.name())),
+                                w.as_bytes(),
+                            )?;
+                        }
+                        progress(StudyEvent::Trained(format!("PINN ({}): {}", kind.label(), row.status)));
+                        let rec = PinnRecord { optimizer: kind, row };
+                        write_bytes(&out.join("pinns").join(format!("{}.json", kind.name())), &json(&rec))?;
+                        Ok(())
+                    })
+                    .collect::<Result<Vec<()>, StudyError>>()
+            },
+            || fly(&baselines, &[]),
+        );
+        trained?;
         let mut pinns = Vec::new();
         for &kind in kinds {
             let rec: PinnRecord = read_json(&out.join("pinns").join(format!("{}.json", kind.name())))?;
@@ -666,19 +693,7 @@ pub fn run_study(
                 pinns.extend(study.pinn_controllers(kind, &text, &wfile)?);
             }
         }
-        progress(StudyEvent::Flights { todo: todo.len(), skipped });
-        let flown: Vec<bool> = todo
-            .par_iter()
-            .map(|unit| {
-                let rec = study.fly_unit(unit, &pinns)?;
-                if let Some(rec) = &rec {
-                    write_bytes(&flights_dir.join(format!("{}.json", rec.id)), &json(rec))?;
-                }
-                progress(StudyEvent::Flown);
-                Ok(rec.is_some())
-            })
-            .collect::<Result<_, StudyError>>()?;
-        Ok(flown.into_iter().filter(|&f| f).count())
+        Ok(flown_baselines? + fly(&pinn_units, &pinns)?)
     })
 }
 
