@@ -68,6 +68,11 @@ pub struct MismatchConfig {
     pub motor_efficiency: [f64; 4],
     /// Extra command latency, s, in [0, 0.05].
     pub latency_s: f64,
+    /// Rotor drag (H-force) the controllers do not model, added to the flown vehicle's
+    /// `aero.rotor_drag_coeff`, N/((m/s)(rad/s)), in [0, 1e-3] (RotorS's default is 8.06e-5).
+    pub rotor_drag_coeff: f64,
+    /// Axial (induced) rotor drag added likewise to `aero.induced_drag_coeff`, in [0, 1e-3].
+    pub induced_drag_coeff: f64,
 }
 
 impl Default for MismatchConfig {
@@ -82,6 +87,8 @@ impl Default for MismatchConfig {
             com_offset_m: [0.0; 3],
             motor_efficiency: [1.0; 4],
             latency_s: 0.0,
+            rotor_drag_coeff: 0.0,
+            induced_drag_coeff: 0.0,
         }
     }
 }
@@ -165,6 +172,8 @@ impl MismatchConfig {
             range(format!("motor_efficiency[{i}]"), *e, 0.5, 1.2);
         }
         range("latency_s".into(), self.latency_s, 0.0, 0.05);
+        range("rotor_drag_coeff".into(), self.rotor_drag_coeff, 0.0, 1e-3);
+        range("induced_drag_coeff".into(), self.induced_drag_coeff, 0.0, 1e-3);
     }
 
     /// The vehicle the plant flies: `nominal` with these factors applied.
@@ -182,6 +191,8 @@ impl MismatchConfig {
         for i in 0..4 {
             v.motor_efficiency[i] *= self.motor_efficiency[i];
         }
+        v.rotor_drag_coeff += self.rotor_drag_coeff;
+        v.induced_drag_coeff += self.induced_drag_coeff;
         v
     }
 }

@@ -769,6 +769,19 @@ mod tests {
     use super::*;
 
     #[test]
+    fn a_grid_takes_conditions_and_an_ideal_one_writes_none() {
+        assert!(!GridConfig::paper().to_toml().contains("conditions"), "the ideal grid.toml is unchanged");
+        let text = format!("{ABLATION_TOML}\n[conditions]\nname = \"lab\"\nestimator = \"ekf\"\n");
+        let cfg = GridConfig::from_toml(&text).unwrap();
+        assert_eq!(GridConfig::from_toml(&cfg.to_toml()).unwrap(), cfg, "round trip");
+        let grid = Grid::new(cfg, Vehicle::paper(), &|_| None).unwrap();
+        assert_eq!(grid.bench().conditions.config.label(), "lab");
+        let bad = format!("{ABLATION_TOML}\n[conditions]\nmismatch = {{ mass_factor = 0.1 }}\n");
+        let err = Grid::new(GridConfig::from_toml(&bad).unwrap(), Vehicle::paper(), &|_| None).unwrap_err();
+        assert!(err.to_string().contains("conditions.mismatch.mass_factor"), "{err}");
+    }
+
+    #[test]
     fn shards_partition_the_units_and_bad_specs_name_the_range() {
         let s: Shard = "2/3".parse().unwrap();
         assert_eq!(s, Shard { index: 2, count: 3 });
