@@ -1,5 +1,7 @@
 //! EKF speed: one predict (IMU mechanisation and covariance propagation), one motion-capture
-//! update (6-dimensional) and one GNSS update (6-dimensional), each from a settled filter.
+//! update (6-dimensional) and one GNSS update (6-dimensional), each from a settled filter (a
+//! fresh clone per call), and `tick_pair`: two 200 Hz ticks of the indoor loop on a running
+//! filter (two predicts, one motion-capture update, `state_vector` after each), without clones.
 //!
 //! Run: `cargo bench -p estimator --bench ekf` (criterion prints the time per call).
 
@@ -58,6 +60,22 @@ fn ekf(c: &mut Criterion) {
             |s| ekf.correct(s, black_box(&gnss)),
             criterion::BatchSize::SmallInput,
         )
+    });
+    g.bench_function("tick_pair", |b| {
+        let mut s = st.clone();
+        let mut t = t0;
+        b.iter(|| {
+            t += 0.005;
+            ekf.predict(&mut s, black_box(&imu(t)));
+            black_box(s.state_vector());
+            t += 0.005;
+            ekf.predict(&mut s, black_box(&imu(t)));
+            let n = s.nominal();
+            let fix =
+                PoseFix { t, position: n.position + Vector3::new(1e-3, -1e-3, 0.0), attitude: n.attitude };
+            ekf.correct(&mut s, black_box(&Measurement::Pose(fix)));
+            black_box(s.state_vector())
+        })
     });
     g.finish();
 }

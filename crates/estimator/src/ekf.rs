@@ -5,15 +5,20 @@
 //! Jacobian.
 
 use nalgebra::{Matrix3, SMatrix, SVector, UnitQuaternion, Vector3};
+use quad_dynamics::StateVector;
 use quad_dynamics::sensors::{BaroFix, GnssFix, ImuSample, Measurement, PoseFix};
+use quad_dynamics::state::QuadState;
 
 use crate::Estimator;
 use crate::chi2::chi_square_quantile;
 use crate::config::EkfConfig;
+use crate::covariance::{
+    ProcessNoise, gain, joseph_update, mahalanobis_squared, propagate, select_columns, symmetrise,
+};
 use crate::error::EstimatorError;
 use crate::estimate::{Correction, Estimate, InitialBelief};
 use crate::nominal::{
-    ERROR_DIM, ErrorMatrix, ErrorVector, ImuInput, Nominal, err, log_so3, mechanise, skew, transition,
+    ErrorMatrix, ErrorVector, ImuInput, Nominal, err, log_so3, mechanise_linearised, right_jacobian, skew,
 };
 
 /// The largest fix dimension (motion capture and GNSS: 6).
@@ -67,6 +72,27 @@ impl EkfState {
     /// The IMU sample held over the next interval (the last one given to `predict`).
     pub fn held_imu(&self) -> Option<&ImuSample> {
         self.held.as_ref()
+    }
+
+    /// Body rate of the held IMU sample with the estimated gyro bias removed, rad/s (zero before
+    /// the first sample), as in [`Estimate::omega`].
+    pub fn omega(&self) -> Vector3<f64> {
+        self.held.map_or(Vector3::zeros(), |s| s.angular_rate - self.nominal.gyro_bias)
+    }
+
+    /// The plant state vector of the estimate, equal to `ekf.estimate(self).to_state_vector()`
+    /// without building the covariance of the [`Estimate`] (what a controller reads every tick).
+    pub fn state_vector(&self) -> StateVector {
+        let n = &self.nominal;
+        QuadState {
+            position: n.position,
+            velocity: n.velocity,
+            euler: Estimate::euler_of(&n.attitude),
+            omega: self.omega(),
+            rotor_speeds: [0.0; 4],
+            rotor_accels: [0.0; 4],
+        }
+        .to_vector()
     }
 
     /// The normalised estimation error squared of a true state, `e^T P^-1 e` with
@@ -156,18 +182,20 @@ impl Ekf {
     /// (one sample's white noise has the variance `N^2 / dt`; held over `dt` it enters `v` as
     /// `R n dt`, `p` as `R n dt^2 / 2` and `theta` as `-Jr n dt`).
     pub fn process_noise(&self, omega_dt: &Vector3<f64>, dt: f64) -> ErrorMatrix {
-        let mut q = ErrorMatrix::zeros();
-        let i3 = Matrix3::identity();
+        self.process_noise_blocks(&right_jacobian(omega_dt), dt).to_matrix()
+    }
+
+    /// [`Ekf::process_noise`] by its blocks, with `Jr(omega dt)` given.
+    fn process_noise_blocks(&self, jr: &Matrix3<f64>, dt: f64) -> ProcessNoise {
         let a = self.accel_psd;
-        q.fixed_view_mut::<3, 3>(err::POS, err::POS).copy_from(&(i3 * (a * dt * dt * dt / 4.0)));
-        q.fixed_view_mut::<3, 3>(err::POS, err::VEL).copy_from(&(i3 * (a * dt * dt / 2.0)));
-        q.fixed_view_mut::<3, 3>(err::VEL, err::POS).copy_from(&(i3 * (a * dt * dt / 2.0)));
-        q.fixed_view_mut::<3, 3>(err::VEL, err::VEL).copy_from(&(i3 * (a * dt)));
-        let jr = crate::nominal::right_jacobian(omega_dt);
-        q.fixed_view_mut::<3, 3>(err::ATT, err::ATT).copy_from(&(jr * jr.transpose() * (self.gyro_psd * dt)));
-        q.fixed_view_mut::<3, 3>(err::BA, err::BA).copy_from(&(i3 * (self.accel_walk_psd * dt)));
-        q.fixed_view_mut::<3, 3>(err::BG, err::BG).copy_from(&(i3 * (self.gyro_walk_psd * dt)));
-        q
+        ProcessNoise {
+            pp: a * dt * dt * dt / 4.0,
+            pv: a * dt * dt / 2.0,
+            vv: a * dt,
+            att: jr * jr.transpose() * (self.gyro_psd * dt),
+            ba: self.accel_walk_psd * dt,
+            bg: self.gyro_walk_psd * dt,
+        }
     }
 
     /// The filter state of a belief with an explicit covariance (for example a saved one).
@@ -192,9 +220,8 @@ impl Ekf {
         let mut r = SVector::<f64, 6>::zeros();
         r.fixed_rows_mut::<3>(0).copy_from(&(m.position - st.nominal.position));
         r.fixed_rows_mut::<3>(3).copy_from(&log_so3(&(st.nominal.attitude.inverse() * m.attitude)));
-        let mut h = SMatrix::<f64, 6, ERROR_DIM>::zeros();
-        h.fixed_view_mut::<3, 3>(0, err::POS).fill_with_identity();
-        h.fixed_view_mut::<3, 3>(3, err::ATT).fill_with_identity();
+        let (p, a) = (err::POS, err::ATT);
+        let h = [p, p + 1, p + 2, a, a + 1, a + 2];
         let v = SVector::<f64, 6>::new(
             self.mocap_pos_var,
             self.mocap_pos_var,
@@ -211,9 +238,7 @@ impl Ekf {
         let mut r = SVector::<f64, 6>::zeros();
         r.fixed_rows_mut::<3>(0).copy_from(&(m.position - st.nominal.position));
         r.fixed_rows_mut::<3>(3).copy_from(&(m.velocity - st.nominal.velocity));
-        let mut h = SMatrix::<f64, 6, ERROR_DIM>::zeros();
-        h.fixed_view_mut::<3, 3>(0, err::POS).fill_with_identity();
-        h.fixed_view_mut::<3, 3>(3, err::VEL).fill_with_identity();
+        let h = [0, 1, 2, 3, 4, 5].map(|i| err::POS + i);
         let (p, w) = (self.gnss_pos_var, self.gnss_vel_var);
         self.update(st, &r, &h, &SVector::<f64, 6>::new(p, p, p, w, w, w))
     }
@@ -221,35 +246,32 @@ impl Ekf {
     /// Barometer: world z, 1-dimensional.
     fn correct_baro(&self, st: &mut EkfState, m: &BaroFix) -> Correction {
         let r = SVector::<f64, 1>::new(m.altitude - st.nominal.position.z);
-        let mut h = SMatrix::<f64, 1, ERROR_DIM>::zeros();
-        h[(0, err::POS + 2)] = 1.0;
-        self.update(st, &r, &h, &SVector::<f64, 1>::new(self.baro_var))
+        self.update(st, &r, &[err::POS + 2], &SVector::<f64, 1>::new(self.baro_var))
     }
 
-    /// The Kalman update of a linearised fix `r = H dx + n`, `n ~ N(0, diag(noise_var))`:
+    /// The Kalman update of a linearised fix `r = H dx + n`, `n ~ N(0, diag(noise_var))`, whose
+    /// `H` selects the error states `h` (row `m` of `H` is `e_h[m]^T`; every fix of this filter):
     /// `S = H P H^T + R`, `K = P H^T S^-1`, `dx = K r`, Joseph form
-    /// `P = (I - K H) P (I - K H)^T + K R K^T`, symmetrised, then the error is injected into the
-    /// nominal state and reset ([`Ekf::inject`]).
+    /// `P = (I - K H) P (I - K H)^T + K R K^T` ([`crate::covariance::joseph_update`]), then the
+    /// error is injected into the nominal state and reset ([`Ekf::inject`], which symmetrises).
     fn update<const M: usize>(
         &self,
         st: &mut EkfState,
         r: &SVector<f64, M>,
-        h: &SMatrix<f64, M, ERROR_DIM>,
+        h: &[usize; M],
         noise_var: &SVector<f64, M>,
     ) -> Correction {
         if r.iter().any(|x| !x.is_finite()) {
             return Correction::Unusable { dim: M };
         }
         let p = &st.covariance;
-        let pht: SMatrix<f64, ERROR_DIM, M> = p * h.transpose();
-        let mut s: SMatrix<f64, M, M> = h * pht;
-        for i in 0..M {
-            s[(i, i)] += noise_var[i];
-        }
+        let pht = select_columns(p, h);
+        let s =
+            SMatrix::<f64, M, M>::from_fn(|i, j| pht[(h[i], j)] + if i == j { noise_var[i] } else { 0.0 });
         let Some(chol) = s.cholesky() else {
             return Correction::Unusable { dim: M };
         };
-        let nis = r.dot(&chol.solve(r));
+        let nis = mahalanobis_squared(r, chol.l_dirty());
         if !nis.is_finite() {
             return Correction::Unusable { dim: M };
         }
@@ -257,14 +279,9 @@ impl Ekf {
         if nis > threshold {
             return Correction::Rejected { nis, dim: M, threshold };
         }
-        // K^T = S^-1 (P H^T)^T, S symmetric.
-        let k: SMatrix<f64, ERROR_DIM, M> = chol.solve(&pht.transpose()).transpose();
+        let k = gain(&pht, chol.l_dirty());
         let dx: ErrorVector = k * r;
-        let i_kh = ErrorMatrix::identity() - k * h;
-        let k_r = SMatrix::<f64, ERROR_DIM, M>::from_fn(|i, j| k[(i, j)] * noise_var[j]);
-        let mut pn = i_kh * p * i_kh.transpose() + k_r * k.transpose();
-        symmetrise(&mut pn);
-        st.covariance = pn;
+        st.covariance = joseph_update(p, &pht, &k, h, noise_var);
         Self::inject(st, &dx);
         Correction::Accepted { nis, dim: M }
     }
@@ -286,17 +303,6 @@ impl Ekf {
     }
 }
 
-/// `P = (P + P^T) / 2`, in place.
-fn symmetrise(p: &mut ErrorMatrix) {
-    for i in 0..ERROR_DIM {
-        for j in (i + 1)..ERROR_DIM {
-            let m = 0.5 * (p[(i, j)] + p[(j, i)]);
-            p[(i, j)] = m;
-            p[(j, i)] = m;
-        }
-    }
-}
-
 impl Estimator for Ekf {
     type State = EkfState;
 
@@ -312,7 +318,8 @@ impl Estimator for Ekf {
     /// replaces the held one without propagating).
     ///
     /// Covariance: `P = F P F^T + Q` with `F` from [`crate::nominal::transition`] and `Q` from
-    /// [`Ekf::process_noise`], symmetrised.
+    /// [`Ekf::process_noise`], symmetrised (computed on their blocks,
+    /// [`crate::covariance::propagate`]).
     fn predict(&self, st: &mut EkfState, imu: &ImuSample) {
         let Some(held) = st.held else {
             st.t = imu.t;
@@ -322,12 +329,10 @@ impl Estimator for Ekf {
         let dt = imu.t - st.t;
         if dt > 0.0 {
             let u = ImuInput { specific_force: held.specific_force, angular_rate: held.angular_rate };
-            let f = transition(&st.nominal, &u, dt);
-            let omega_dt = (u.angular_rate - st.nominal.gyro_bias) * dt;
-            st.nominal = mechanise(&st.nominal, &u, dt, self.config.gravity_m_s2);
-            let mut p = f * st.covariance * f.transpose() + self.process_noise(&omega_dt, dt);
-            symmetrise(&mut p);
-            st.covariance = p;
+            let (next, f) = mechanise_linearised(&st.nominal, &u, dt, self.config.gravity_m_s2);
+            let q = self.process_noise_blocks(&f.jr, dt);
+            st.covariance = propagate(&st.covariance, &f, &q);
+            st.nominal = next;
             st.t = imu.t;
             st.last_dt = dt;
         }
@@ -348,7 +353,7 @@ impl Estimator for Ekf {
 
     fn estimate(&self, st: &EkfState) -> Estimate {
         let n = &st.nominal;
-        let omega = st.held.map_or(Vector3::zeros(), |s| s.angular_rate - n.gyro_bias);
+        let omega = st.omega();
         let p = &st.covariance;
         let mut c = SMatrix::<f64, 12, 12>::zeros();
         // Blocks (p, v, theta) as they are; omega = w - b_g, so d omega = -d b_g + n_g.

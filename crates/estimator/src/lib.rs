@@ -18,6 +18,9 @@
 //! - [`EkfConfig`] (serde, `deny_unknown_fields`, units in the names) validated into [`Ekf`];
 //!   [`EkfConfig::matched`] takes the noises of a `SensorsConfig`.
 //! - [`chi2`]: normal and chi-square quantiles (Wilson–Hilferty) for gates and NEES bounds.
+//! - [`covariance`]: the covariance products on the structure of `F`, `Q` and `H` (block
+//!   prediction, selection-`H` Joseph update); [`EkfState::state_vector`] is the controller's
+//!   state without the covariance of an [`Estimate`].
 //!
 //! ```
 //! use estimator::{Ekf, EkfConfig, Estimator, InitialBelief};
@@ -52,6 +55,7 @@
 
 pub mod chi2;
 pub mod config;
+pub mod covariance;
 pub mod ekf;
 pub mod error;
 pub mod estimate;
@@ -61,7 +65,7 @@ pub use config::EkfConfig;
 pub use ekf::{Ekf, EkfState};
 pub use error::{EstimatorError, FieldError};
 pub use estimate::{Correction, Estimate, InitialBelief};
-pub use nominal::{ErrorMatrix, ErrorVector, ImuInput, Nominal};
+pub use nominal::{ErrorMatrix, ErrorVector, ImuInput, Nominal, StepJacobian};
 
 use quad_dynamics::sensors::{ImuSample, Measurement};
 

@@ -123,10 +123,21 @@ pub struct ImuInput {
 /// `R(q)` is held at the start of the step, so the step is exact for a constant world
 /// acceleration and a constant body rate, first order in `dt` otherwise.
 pub fn mechanise(x: &Nominal, u: &ImuInput, dt: f64, gravity: f64) -> Nominal {
-    let r = x.attitude.to_rotation_matrix();
-    let a = r * (u.specific_force - x.accel_bias) - Vector3::new(0.0, 0.0, gravity);
     let omega = u.angular_rate - x.gyro_bias;
-    let mut attitude = x.attitude * exp_so3(&(omega * dt));
+    advance(x, u, dt, gravity, &x.attitude.to_rotation_matrix().into_inner(), &exp_so3(&(omega * dt)))
+}
+
+/// [`mechanise`] with `R(q)` and `Exp(omega dt)` given.
+fn advance(
+    x: &Nominal,
+    u: &ImuInput,
+    dt: f64,
+    gravity: f64,
+    r: &Matrix3<f64>,
+    exp_phi: &UnitQuaternion<f64>,
+) -> Nominal {
+    let a = r * (u.specific_force - x.accel_bias) - Vector3::new(0.0, 0.0, gravity);
+    let mut attitude = x.attitude * exp_phi;
     attitude.renormalize_fast();
     Nominal {
         position: x.position + x.velocity * dt + a * (0.5 * dt * dt),
@@ -134,6 +145,76 @@ pub fn mechanise(x: &Nominal, u: &ImuInput, dt: f64, gravity: f64) -> Nominal {
         attitude,
         accel_bias: x.accel_bias,
         gyro_bias: x.gyro_bias,
+    }
+}
+
+/// [`mechanise`] and its Jacobian ([`StepJacobian`]) in one pass, sharing `R(q)` and
+/// `Exp(omega dt)` (what [`crate::Ekf`]'s predict uses).
+pub fn mechanise_linearised(x: &Nominal, u: &ImuInput, dt: f64, gravity: f64) -> (Nominal, StepJacobian) {
+    let r = x.attitude.to_rotation_matrix().into_inner();
+    let phi = (u.angular_rate - x.gyro_bias) * dt;
+    let exp_phi = exp_so3(&phi);
+    let next = advance(x, u, dt, gravity, &r, &exp_phi);
+    let jac = StepJacobian {
+        dt,
+        r_fx: r * skew(&(u.specific_force - x.accel_bias)),
+        r,
+        exp_phi: exp_phi.to_rotation_matrix().into_inner(),
+        jr: right_jacobian(&phi),
+    };
+    (next, jac)
+}
+
+/// The transition Jacobian of one step by its blocks (see [`transition`]): every block of `F` is
+/// the identity or zero except
+///
+/// ```text
+/// F_pv = I dt    F_pθ = F_vθ dt / 2    F_p,ba = F_v,ba dt / 2
+/// F_vθ = -R [f - b_a]x dt              F_v,ba = -R dt
+/// F_θθ = Exp(omega dt)^T               F_θ,bg = -Jr(omega dt) dt
+/// ```
+/// so these five 3 x 3 matrices and `dt` carry all of it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepJacobian {
+    /// Step, s.
+    pub dt: f64,
+    /// `R(q)` at the start of the step.
+    pub r: Matrix3<f64>,
+    /// `R(q) [f - b_a]x`.
+    pub r_fx: Matrix3<f64>,
+    /// `Exp(omega dt)` as a rotation matrix (`F_θθ` is its transpose).
+    pub exp_phi: Matrix3<f64>,
+    /// `Jr(omega dt)` (`F_θ,bg = -Jr dt`; it also carries the gyro noise into the attitude).
+    pub jr: Matrix3<f64>,
+}
+
+impl StepJacobian {
+    /// The blocks of the step at `x` with input `u` over `dt`.
+    pub fn new(x: &Nominal, u: &ImuInput, dt: f64) -> Self {
+        let r = x.attitude.to_rotation_matrix().into_inner();
+        let phi = (u.angular_rate - x.gyro_bias) * dt;
+        StepJacobian {
+            dt,
+            r_fx: r * skew(&(u.specific_force - x.accel_bias)),
+            r,
+            exp_phi: exp_so3(&phi).to_rotation_matrix().into_inner(),
+            jr: right_jacobian(&phi),
+        }
+    }
+
+    /// The full 15 x 15 matrix.
+    pub fn to_matrix(&self) -> ErrorMatrix {
+        let dt = self.dt;
+        let h = 0.5 * dt * dt;
+        let mut f = ErrorMatrix::identity();
+        f.fixed_view_mut::<3, 3>(err::POS, err::VEL).copy_from(&(Matrix3::identity() * dt));
+        f.fixed_view_mut::<3, 3>(err::POS, err::ATT).copy_from(&(-self.r_fx * h));
+        f.fixed_view_mut::<3, 3>(err::POS, err::BA).copy_from(&(-self.r * h));
+        f.fixed_view_mut::<3, 3>(err::VEL, err::ATT).copy_from(&(-self.r_fx * dt));
+        f.fixed_view_mut::<3, 3>(err::VEL, err::BA).copy_from(&(-self.r * dt));
+        f.fixed_view_mut::<3, 3>(err::ATT, err::ATT).copy_from(&self.exp_phi.transpose());
+        f.fixed_view_mut::<3, 3>(err::ATT, err::BG).copy_from(&(-self.jr * dt));
+        f
     }
 }
 
@@ -149,21 +230,7 @@ pub fn mechanise(x: &Nominal, u: &ImuInput, dt: f64, gravity: f64) -> Nominal {
 /// (`F_θθ` and `F_θ,bg` from `Exp(dθ) Exp((omega - db_g) dt) = Exp(omega dt)
 /// Exp(Exp(omega dt)^T dθ - Jr(omega dt) dt db_g)` to first order.)
 pub fn transition(x: &Nominal, u: &ImuInput, dt: f64) -> ErrorMatrix {
-    let r = *x.attitude.to_rotation_matrix().matrix();
-    let fb = u.specific_force - x.accel_bias;
-    let phi = (u.angular_rate - x.gyro_bias) * dt;
-    let r_fx = r * skew(&fb);
-    let mut f = ErrorMatrix::identity();
-    let h = 0.5 * dt * dt;
-    f.fixed_view_mut::<3, 3>(err::POS, err::VEL).copy_from(&(Matrix3::identity() * dt));
-    f.fixed_view_mut::<3, 3>(err::POS, err::ATT).copy_from(&(-r_fx * h));
-    f.fixed_view_mut::<3, 3>(err::POS, err::BA).copy_from(&(-r * h));
-    f.fixed_view_mut::<3, 3>(err::VEL, err::ATT).copy_from(&(-r_fx * dt));
-    f.fixed_view_mut::<3, 3>(err::VEL, err::BA).copy_from(&(-r * dt));
-    f.fixed_view_mut::<3, 3>(err::ATT, err::ATT)
-        .copy_from(&exp_so3(&phi).to_rotation_matrix().matrix().transpose());
-    f.fixed_view_mut::<3, 3>(err::ATT, err::BG).copy_from(&(-right_jacobian(&phi) * dt));
-    f
+    StepJacobian::new(x, u, dt).to_matrix()
 }
 
 #[cfg(test)]

@@ -286,8 +286,9 @@ pub fn wind_of(
     let mut cfg = cfg.clone();
     match &mut cfg {
         WindConfig::Dryden { seed, duration_s: d, .. } => {
+            // A realisation begins with its shorter ones: its length changes none of its values.
             *seed = seed.wrapping_add(flight_seed);
-            *d = d.max(duration_s + 1.0);
+            *d = duration_s + 1.0;
         }
         WindConfig::Gusts { seed, .. } => *seed = seed.wrapping_add(flight_seed),
         _ => {}

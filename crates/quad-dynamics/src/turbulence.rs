@@ -227,6 +227,11 @@ pub struct DrydenField {
     axes: Matrix3<f64>,
     /// Turbulence (u, v, w) at `k sample_s`, m/s.
     samples: Vec<[f64; 3]>,
+    /// The wind (mean plus turbulence) at `k sample_s`, world ENU, m/s: what `velocity`
+    /// interpolates (the plant asks for it four times per RK4 step).
+    world: Vec<[f64; 3]>,
+    /// `1 / sample_s`.
+    rate: f64,
 }
 
 impl DrydenField {
@@ -258,7 +263,9 @@ impl DrydenField {
             zw = w_filter.step(zw, &mut normal);
             samples.push([u, v_filter.output(zv), w_filter.output(zw)]);
         }
-        Ok(Self { params: *params, scales, seed, axes: mean_wind_axes(&params.mean_m_s), samples })
+        let axes = mean_wind_axes(&params.mean_m_s);
+        let world = samples.iter().map(|c| (params.mean_m_s + axes * Vector3::from(*c)).into()).collect();
+        Ok(Self { params: *params, scales, seed, axes, samples, world, rate: 1.0 / dt })
     }
 
     /// Wind velocity at `t` (mean plus turbulence), world ENU, m/s: linear interpolation between
@@ -267,19 +274,19 @@ impl DrydenField {
         if t.is_nan() {
             return Vector3::repeat(f64::NAN);
         }
-        let last = self.samples.len() - 1;
-        let s = t / self.params.sample_s;
-        let uvw = if s <= 0.0 {
-            self.samples[0]
+        let last = self.world.len() - 1;
+        let s = t * self.rate;
+        let w = if s <= 0.0 {
+            self.world[0]
         } else if s >= last as f64 {
-            self.samples[last]
+            self.world[last]
         } else {
             let k = s.floor();
             let frac = s - k;
-            let (a, b) = (self.samples[k as usize], self.samples[k as usize + 1]);
+            let (a, b) = (self.world[k as usize], self.world[k as usize + 1]);
             std::array::from_fn(|i| a[i] + (b[i] - a[i]) * frac)
         };
-        self.params.mean_m_s + self.axes * Vector3::from(uvw)
+        Vector3::from(w)
     }
 
     /// The turbulence samples `(u, v, w)` at `k sample_s` along the mean-wind axes (without the

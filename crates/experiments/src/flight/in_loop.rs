@@ -77,7 +77,8 @@ impl Running<'_> {
         for m in &self.fixes {
             self.ekf.correct(&mut self.filter, m);
         }
-        let est = self.ekf.estimate(&self.filter);
+        // The nominal state is the estimate; its covariance (`Ekf::estimate`) is not needed here.
+        let est = self.filter.nominal();
         let e = block(x, idx::EULER);
         let truth = UnitQuaternion::from_euler_angles(e.x, e.y, e.z);
         let dp = (est.position - block(x, idx::POS)).norm();
@@ -89,7 +90,7 @@ impl Running<'_> {
         self.max[0] = self.max[0].max(dp);
         self.max[1] = self.max[1].max(da);
         self.ticks += 1;
-        est.to_state_vector()
+        self.filter.state_vector()
     }
 
     /// The error summary of the flight so far.
