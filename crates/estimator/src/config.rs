@@ -54,6 +54,11 @@ pub struct EkfConfig {
     pub gnss_velocity_sigma_m_s: f64,
     /// Barometer altitude noise, m (default 0.1).
     pub baro_sigma_m: f64,
+    /// Magnetometer noise per body axis, in units of the field (default 0.01).
+    pub mag_sigma: f64,
+    /// The Earth's field the magnetometer sees, world ENU, in units of its strength (default
+    /// `[0, 0.5, -0.866]`: 60 degrees of inclination, pointing north and down).
+    pub mag_field_world: [f64; 3],
     /// Gravity along world -z, m/s^2 (default 9.81).
     pub gravity_m_s2: f64,
     /// Innovation gate: reject a fix whose normalised innovation squared exceeds the chi-square
@@ -79,6 +84,8 @@ impl Default for EkfConfig {
             gnss_position_sigma_m: 0.5,
             gnss_velocity_sigma_m_s: 0.1,
             baro_sigma_m: 0.1,
+            mag_sigma: 0.01,
+            mag_field_world: quad_dynamics::sensors::MagConfig::default().field_world,
             gravity_m_s2: 9.81,
             innovation_gate_probability: None,
         }
@@ -115,6 +122,10 @@ impl EkfConfig {
         if let Some(b) = &sensors.baro {
             c.baro_sigma_m = b.sigma_m;
         }
+        if let Some(m) = &sensors.mag {
+            c.mag_sigma = m.sigma;
+            c.mag_field_world = m.field_world;
+        }
         c
     }
 
@@ -145,6 +156,14 @@ impl EkfConfig {
         c.positive("gnss_position_sigma_m", self.gnss_position_sigma_m);
         c.positive("gnss_velocity_sigma_m_s", self.gnss_velocity_sigma_m_s);
         c.positive("baro_sigma_m", self.baro_sigma_m);
+        c.positive("mag_sigma", self.mag_sigma);
+        let norm = nalgebra::Vector3::from(self.mag_field_world).norm();
+        c.check(
+            norm.is_finite() && norm > 0.1,
+            "mag_field_world",
+            format!("{:?}", self.mag_field_world),
+            "a finite field of norm > 0.1 (in units of its strength: about 1)",
+        );
         c.positive("gravity_m_s2", self.gravity_m_s2);
         if let Some(p) = self.innovation_gate_probability {
             c.check(p > 0.0 && p < 1.0, "innovation_gate_probability", p, "a probability in (0, 1)");

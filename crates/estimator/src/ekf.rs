@@ -6,7 +6,7 @@
 
 use nalgebra::{Matrix3, SMatrix, SVector, UnitQuaternion, Vector3};
 use quad_dynamics::StateVector;
-use quad_dynamics::sensors::{BaroFix, GnssFix, ImuSample, Measurement, PoseFix};
+use quad_dynamics::sensors::{BaroFix, GnssFix, ImuSample, MagFix, Measurement, PoseFix};
 use quad_dynamics::state::QuadState;
 
 use crate::Estimator;
@@ -18,7 +18,8 @@ use crate::covariance::{
 use crate::error::EstimatorError;
 use crate::estimate::{Correction, Estimate, InitialBelief};
 use crate::nominal::{
-    ErrorMatrix, ErrorVector, ImuInput, Nominal, err, log_so3, mechanise_linearised, right_jacobian, skew,
+    ERROR_DIM, ErrorMatrix, ErrorVector, ImuInput, Nominal, err, log_so3, mechanise_linearised,
+    right_jacobian, skew,
 };
 
 /// The largest fix dimension (motion capture and GNSS: 6).
@@ -39,6 +40,8 @@ pub struct Ekf {
     gnss_pos_var: f64,
     gnss_vel_var: f64,
     baro_var: f64,
+    mag_var: f64,
+    mag_field: Vector3<f64>,
     /// The gate thresholds by fix dimension (index = dimension), `+inf` without a gate.
     gate: [f64; MAX_FIX_DIM + 1],
 }
@@ -137,6 +140,8 @@ impl Ekf {
             gnss_pos_var: sq(config.gnss_position_sigma_m),
             gnss_vel_var: sq(config.gnss_velocity_sigma_m_s),
             baro_var: sq(config.baro_sigma_m),
+            mag_var: sq(config.mag_sigma),
+            mag_field: Vector3::from(config.mag_field_world),
             gate,
             config,
         })
@@ -249,6 +254,53 @@ impl Ekf {
         self.update(st, &r, &[err::POS + 2], &SVector::<f64, 1>::new(self.baro_var))
     }
 
+    /// Magnetometer: the field in the body frame, 3-dimensional, `h = R^T m`. With the attitude
+    /// error on the right, `R = R_hat Exp(dtheta)`, `R^T m = Exp(-dtheta) R_hat^T m ~
+    /// R_hat^T m + [R_hat^T m]x dtheta`: `H = [0 0 [R_hat^T m]x 0 0]`, not a selection, so this fix
+    /// takes the dense update ([`Ekf::update_dense`]).
+    fn correct_mag(&self, st: &mut EkfState, m: &MagFix) -> Correction {
+        let predicted = st.nominal.attitude.inverse() * self.mag_field;
+        let r = m.field_body - predicted;
+        let mut h = SMatrix::<f64, 3, ERROR_DIM>::zeros();
+        h.fixed_view_mut::<3, 3>(0, err::ATT).copy_from(&skew(&predicted));
+        self.update_dense(st, &r, &h, &SVector::<f64, 3>::repeat(self.mag_var))
+    }
+
+    /// The Kalman update of a linearised fix `r = H dx + n` with a dense `H`: the same steps as
+    /// [`Ekf::update`] with full matrix products (Joseph form `(I - K H) P (I - K H)^T + K R K^T`).
+    fn update_dense<const M: usize>(
+        &self,
+        st: &mut EkfState,
+        r: &SVector<f64, M>,
+        h: &SMatrix<f64, M, ERROR_DIM>,
+        noise_var: &SVector<f64, M>,
+    ) -> Correction {
+        if r.iter().any(|x| !x.is_finite()) || h.iter().any(|x| !x.is_finite()) {
+            return Correction::Unusable { dim: M };
+        }
+        let p = &st.covariance;
+        let pht: SMatrix<f64, ERROR_DIM, M> = p * h.transpose();
+        let noise = SMatrix::<f64, M, M>::from_diagonal(noise_var);
+        let s = h * pht + noise;
+        let Some(chol) = s.cholesky() else {
+            return Correction::Unusable { dim: M };
+        };
+        let nis = mahalanobis_squared(r, chol.l_dirty());
+        if !nis.is_finite() {
+            return Correction::Unusable { dim: M };
+        }
+        let threshold = self.gate_threshold(M);
+        if nis > threshold {
+            return Correction::Rejected { nis, dim: M, threshold };
+        }
+        let k = gain(&pht, chol.l_dirty());
+        let dx: ErrorVector = k * r;
+        let l = ErrorMatrix::identity() - k * h;
+        st.covariance = l * p * l.transpose() + k * noise * k.transpose();
+        Self::inject(st, &dx);
+        Correction::Accepted { nis, dim: M }
+    }
+
     /// The Kalman update of a linearised fix `r = H dx + n`, `n ~ N(0, diag(noise_var))`, whose
     /// `H` selects the error states `h` (row `m` of `H` is `e_h[m]^T`; every fix of this filter):
     /// `S = H P H^T + R`, `K = P H^T S^-1`, `dx = K r`, Joseph form
@@ -348,6 +400,7 @@ impl Estimator for Ekf {
             Measurement::Pose(f) => self.correct_pose(st, f),
             Measurement::Gnss(f) => self.correct_gnss(st, f),
             Measurement::Baro(f) => self.correct_baro(st, f),
+            Measurement::Mag(f) => self.correct_mag(st, f),
         }
     }
 

@@ -58,3 +58,49 @@ fn position_error_stays_bounded() {
         assert!(max_ratio < 4.5, "seed {seed}: error {max_ratio} sigmas");
     }
 }
+
+/// The heading error over [10, 30] s of a hover-like motion started 0.1 rad off in yaw: without a
+/// magnetometer nothing outdoors sees the yaw (GNSS and the barometer do not), so the error stays
+/// where it started plus the gyro bias drift; with one it converges to the compass's accuracy.
+fn heading_rms(with_mag: bool, seed: u64) -> f64 {
+    let scfg = SensorsConfig {
+        mag: if with_mag { SensorsConfig::outdoor().mag } else { None },
+        ..SensorsConfig::outdoor()
+    };
+    let sensors = Sensors::new(&scfg, IMU_HZ).unwrap();
+    let ekf = Ekf::new(EkfConfig::matched(&scfg, G)).unwrap();
+    let (mut sq, mut n) = (0.0, 0usize);
+    fly(
+        &ekf,
+        &sensors,
+        &Motion::smooth(),
+        seed,
+        30.0,
+        |t| InitialBelief {
+            attitude: t.attitude * UnitQuaternion::from_euler_angles(0.0, 0.0, 0.1),
+            ..truth_without_biases(t)
+        },
+        |s| {
+            if s.t >= 10.0 {
+                let e = estimator::ekf::attitude_error(&s.state.nominal().attitude, &s.truth.attitude).norm();
+                sq += e * e;
+                n += 1;
+            }
+        },
+    );
+    (sq / n as f64).sqrt()
+}
+
+#[test]
+fn the_magnetometer_makes_the_heading_observable() {
+    for seed in [41, 42] {
+        let (with, without) = (heading_rms(true, seed), heading_rms(false, seed));
+        println!(
+            "seed {seed}: attitude error RMS over [10, 30] s: {with:.4} rad with, {without:.4} without a magnetometer"
+        );
+        // The compass's 0.01 noise on a 0.5 horizontal field is ~0.02 rad per fix, averaged over
+        // 50 fixes a second by the filter.
+        assert!(with < 0.01, "seed {seed}: with a magnetometer {with}");
+        assert!(without > 3.0 * with, "seed {seed}: {without} vs {with}");
+    }
+}

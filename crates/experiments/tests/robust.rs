@@ -303,14 +303,15 @@ fn the_realistic_world_of_the_star_config_is_valid() {
 #[test]
 fn the_estimate_on_the_star_stays_within_the_stated_bounds() {
     // docs/robustness.md states these bounds; the study measured (20 seeds) an estimate position
-    // RMS of about 0.17 cm indoors and 12.6 cm outdoors for the controllers that did not crash.
+    // RMS of about 0.17 cm indoors and 13 cm outdoors for the controllers that did not crash;
+    // outdoors the attitude error is 2 cm-class GNSS-driven tilt plus the compass heading.
     let vehicle = Vehicle::paper();
     let cfg = ExperimentConfig::star();
     let path = RefPath::new(&cfg.trajectory).unwrap();
     let opts = cfg.sim.options();
     let text = experiments::run::bundled_controller("pid-realistic").unwrap();
     let pid = control_pid::Cascade::from_toml(text, &vehicle, 1.0 / opts.tick_hz).unwrap();
-    for (world, pos_rms, att_rms) in [("indoor", 0.01, 5e-3), ("outdoor", 0.3, 0.15)] {
+    for (world, pos_rms, att_rms) in [("indoor", 0.01, 5e-3), ("outdoor", 0.3, 0.04)] {
         let c = conditions(&format!("estimator = \"ekf\"\nsensors = \"{world}\"\n"), &vehicle, &opts);
         for seed in [1, 2] {
             let f = fly_in(&pid, &vehicle, &path, &opts, &c, seed).unwrap();

@@ -44,7 +44,9 @@ pub use integrate::{AnyIntegrator, DormandPrince, Euler, Integrator, IntegratorM
 pub use mixer::{MixOutput, Mixer};
 pub use params::{Layout, MotorModel, Vehicle};
 pub use plant::{Plant, Quadcopter, RotorCommand};
-pub use sensors::{BaroFix, GnssFix, ImuSample, Measurement, PoseFix, SensorState, Sensors, SensorsConfig};
+pub use sensors::{
+    BaroFix, GnssFix, ImuSample, MagFix, Measurement, PoseFix, SensorState, Sensors, SensorsConfig,
+};
 pub use sim::{RotorSchedule, Sample, SimOptions, Tick, Trajectory, simulate, simulate_observed};
 pub use state::{QuadState, STATE_DIM, StateVector};
 pub use turbulence::{DrydenField, DrydenParams, DrydenScales, Severity};

@@ -17,7 +17,7 @@ use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 use quad_dynamics::plant::Plant;
 use quad_dynamics::rotation::rotation_matrix;
 use quad_dynamics::sensors::{
-    BaroConfig, GnssConfig, ImuConfig, MocapConfig, SensorState, Sensors, SensorsConfig, streams,
+    BaroConfig, GnssConfig, ImuConfig, MagConfig, MocapConfig, SensorState, Sensors, SensorsConfig, streams,
 };
 use quad_dynamics::state::{StateVector, idx};
 use quad_dynamics::{ImuSample, Measurement, Quadcopter, Rk4, SimOptions, Vehicle, Wind, simulate_observed};
@@ -136,13 +136,16 @@ fn fix_white_noise_matches_sigmas() {
         mocap: Some(MocapConfig { rate_hz: 200.0, position_sigma_m: 2e-3, attitude_sigma_rad: 5e-3 }),
         gnss: Some(GnssConfig { rate_hz: 200.0, position_sigma_m: 0.5, velocity_sigma_m_s: 0.1 }),
         baro: Some(BaroConfig { rate_hz: 200.0, sigma_m: 0.1, bias_random_walk_m_per_sqrt_s: 0.0 }),
+        mag: Some(MagConfig { rate_hz: 200.0, field_world: [0.0, 0.5, -0.866], sigma: 0.01 }),
     };
     let sensors = Sensors::new(&cfg, 200.0).unwrap();
     let n = 20_000;
     let (_, fixes) = run(&sensors, 5, n, &x, &x_dot);
     let q_true = UnitQuaternion::from_euler_angles(0.2, -0.3, 1.1);
-    let (mut pos, mut att, mut gpos, mut gvel, mut baro) =
-        (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let (mut pos, mut att, mut gpos, mut gvel, mut baro, mut mag) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    // The field in the body frame of the true attitude: R^T m.
+    let field = q_true.inverse() * Vector3::new(0.0, 0.5, -0.866);
     for m in &fixes {
         match m {
             Measurement::Pose(p) => {
@@ -154,15 +157,17 @@ fn fix_white_noise_matches_sigmas() {
                 gvel.push(g.velocity);
             }
             Measurement::Baro(b) => baro.push(b.altitude - 3.0),
+            Measurement::Mag(m) => mag.push(m.field_body - field),
         }
     }
-    assert_eq!((pos.len(), gpos.len(), baro.len()), (n, n, n));
+    assert_eq!((pos.len(), gpos.len(), baro.len(), mag.len()), (n, n, n, n));
     for a in 0..3 {
         let col = |v: &[Vector3<f64>]| v.iter().map(|e| e[a]).collect::<Vec<_>>();
         assert_std(&col(&pos), 2e-3, &format!("mocap position axis {a}"));
         assert_std(&col(&att), 5e-3, &format!("mocap attitude axis {a}"));
         assert_std(&col(&gpos), 0.5, &format!("gnss position axis {a}"));
         assert_std(&col(&gvel), 0.1, &format!("gnss velocity axis {a}"));
+        assert_std(&col(&mag), 0.01, &format!("magnetometer axis {a}"));
     }
     assert_std(&baro, 0.1, "baro");
 }
@@ -265,6 +270,7 @@ fn same_seed_same_samples_other_seed_other_samples() {
     let all = SensorsConfig {
         gnss: Some(GnssConfig::default()),
         baro: Some(BaroConfig::default()),
+        mag: Some(MagConfig::default()),
         ..SensorsConfig::indoor()
     };
     let sensors = Sensors::new(&all, 200.0).unwrap();
@@ -283,6 +289,7 @@ fn adding_or_removing_sensors_leaves_the_others_bit_identical() {
     let all = SensorsConfig {
         gnss: Some(GnssConfig::default()),
         baro: Some(BaroConfig::default()),
+        mag: Some(MagConfig::default()),
         ..SensorsConfig::indoor()
     };
     let configs = [SensorsConfig::default(), SensorsConfig::indoor(), SensorsConfig::outdoor(), all];
@@ -300,7 +307,9 @@ fn adding_or_removing_sensors_leaves_the_others_bit_identical() {
     assert_eq!(only(&runs[1].1, pose), only(&runs[3].1, pose));
     assert_eq!(only(&runs[2].1, gnss), only(&runs[3].1, gnss));
     assert_eq!(only(&runs[2].1, baro), only(&runs[3].1, baro));
-    assert!(!only(&runs[3].1, pose).is_empty());
+    let mag = |m: &Measurement| matches!(m, Measurement::Mag(_));
+    assert_eq!(only(&runs[2].1, mag), only(&runs[3].1, mag));
+    assert!(!only(&runs[3].1, pose).is_empty() && !only(&runs[3].1, mag).is_empty());
 }
 
 #[test]
@@ -422,6 +431,7 @@ fn due_times_give_the_sensor_rates() {
     let all = SensorsConfig {
         gnss: Some(GnssConfig::default()),
         baro: Some(BaroConfig::default()),
+        mag: Some(MagConfig::default()),
         ..SensorsConfig::indoor()
     };
     let sensors = Sensors::new(&all, 200.0).unwrap();
@@ -467,10 +477,11 @@ fn measure_does_not_reallocate_a_buffer_with_room() {
     let all = SensorsConfig {
         gnss: Some(GnssConfig::default()),
         baro: Some(BaroConfig::default()),
+        mag: Some(MagConfig::default()),
         ..SensorsConfig::indoor()
     };
     let sensors = Sensors::new(&all, 200.0).unwrap();
-    assert_eq!(sensors.max_fixes_per_call(), 3);
+    assert_eq!(sensors.max_fixes_per_call(), 4);
     let (x, _) = at_rest();
     let mut st = sensors.start(0);
     let mut out = Vec::with_capacity(sensors.max_fixes_per_call());
@@ -498,6 +509,7 @@ fn validation_names_every_invalid_field() {
             bias_random_walk_m_per_sqrt_s: -1.0,
             ..BaroConfig::default()
         }),
+        mag: Some(MagConfig { field_world: [0.0; 3], sigma: -1.0, ..MagConfig::default() }),
     };
     let err = Sensors::new(&cfg, 200.0).unwrap_err().to_string();
     for f in [
@@ -509,6 +521,8 @@ fn validation_names_every_invalid_field() {
         "sensors.gnss.rate_hz",
         "sensors.baro.sigma_m",
         "sensors.baro.bias_random_walk_m_per_sqrt_s",
+        "sensors.mag.field_world",
+        "sensors.mag.sigma",
     ] {
         assert!(err.contains(f), "{f} missing from:\n{err}");
     }

@@ -207,6 +207,44 @@ impl Default for BaroConfig {
     }
 }
 
+/// A calibrated magnetometer: the Earth's field `m` (world ENU, in units of its strength) seen in
+/// the body frame, `R^T m + n`, at its own rate. Outdoors it is what makes the heading observable
+/// in a hover (GNSS and a barometer see no yaw).
+///
+/// Defaults: 50 Hz; the field of a 60 degree inclination pointing north and down,
+/// `(0, cos 60, -sin 60)`; white noise 0.01 per axis, about 1.1 degrees of heading with the
+/// horizontal component 0.5 (the scale of a calibrated MEMS magnetometer's heading accuracy).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MagConfig {
+    /// Fix rate, Hz (default 50).
+    #[serde(default = "default_mag_rate")]
+    pub rate_hz: f64,
+    /// The field, world ENU, in units of its strength (default `[0, 0.5, -0.866]`).
+    #[serde(default = "default_mag_field")]
+    pub field_world: [f64; 3],
+    /// White noise per axis, in the field's units (default 0.01).
+    #[serde(default = "default_mag_sigma")]
+    pub sigma: f64,
+}
+
+fn default_mag_rate() -> f64 {
+    50.0
+}
+fn default_mag_field() -> [f64; 3] {
+    let i = 60f64.to_radians();
+    [0.0, i.cos(), -i.sin()]
+}
+fn default_mag_sigma() -> f64 {
+    0.01
+}
+
+impl Default for MagConfig {
+    fn default() -> Self {
+        Self { rate_hz: default_mag_rate(), field_world: default_mag_field(), sigma: default_mag_sigma() }
+    }
+}
+
 /// The sensors of a flight: always an IMU, optionally motion capture, GNSS and a barometer.
 ///
 /// The default (and an empty `[sensors]` table) is the default IMU alone.
@@ -225,26 +263,36 @@ pub struct SensorsConfig {
     /// Barometer, if fitted.
     #[serde(default)]
     pub baro: Option<BaroConfig>,
+    /// Magnetometer, if fitted.
+    #[serde(default)]
+    pub mag: Option<MagConfig>,
 }
 
 impl SensorsConfig {
     /// Indoor flight: the default IMU and motion capture.
     pub fn indoor() -> Self {
-        Self { imu: ImuConfig::default(), mocap: Some(MocapConfig::default()), gnss: None, baro: None }
+        Self {
+            imu: ImuConfig::default(),
+            mocap: Some(MocapConfig::default()),
+            gnss: None,
+            baro: None,
+            mag: None,
+        }
     }
 
-    /// Outdoor flight: the default IMU, GNSS and barometer.
+    /// Outdoor flight: the default IMU, GNSS, barometer and magnetometer.
     pub fn outdoor() -> Self {
         Self {
             imu: ImuConfig::default(),
             mocap: None,
             gnss: Some(GnssConfig::default()),
             baro: Some(BaroConfig::default()),
+            mag: Some(MagConfig::default()),
         }
     }
 
     /// A perfect IMU and nothing else (for tests).
     pub fn noiseless_imu_only() -> Self {
-        Self { imu: ImuConfig::noiseless(), mocap: None, gnss: None, baro: None }
+        Self { imu: ImuConfig::noiseless(), mocap: None, gnss: None, baro: None, mag: None }
     }
 }

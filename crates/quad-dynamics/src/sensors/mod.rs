@@ -39,7 +39,7 @@
 mod config;
 mod model;
 
-pub use config::{BaroConfig, GnssConfig, ImuConfig, MocapConfig, SensorsConfig};
+pub use config::{BaroConfig, GnssConfig, ImuConfig, MagConfig, MocapConfig, SensorsConfig};
 pub use model::{DUE_EPS_S, ImuSigmas, MAX_RATE_HZ, SensorState, Sensors};
 
 use nalgebra::{UnitQuaternion, Vector3};
@@ -56,6 +56,8 @@ pub mod streams {
     pub const GNSS: u64 = 3;
     /// Barometer.
     pub const BARO: u64 = 4;
+    /// Magnetometer.
+    pub const MAG: u64 = 5;
     /// Reserved for turbulence (the Dryden wind model).
     pub const TURBULENCE: u64 = 16;
 }
@@ -110,6 +112,16 @@ pub struct BaroFix {
     pub altitude: f64,
 }
 
+/// A magnetometer fix: the Earth's field in the body frame, in units of the field's strength
+/// (calibrated: hard and soft iron removed).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MagFix {
+    /// Time, s.
+    pub t: f64,
+    /// Field, body FLU.
+    pub field_body: Vector3<f64>,
+}
+
 /// Any aiding measurement (everything but the IMU).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Measurement {
@@ -119,6 +131,8 @@ pub enum Measurement {
     Gnss(GnssFix),
     /// Barometer.
     Baro(BaroFix),
+    /// Magnetometer.
+    Mag(MagFix),
 }
 
 impl Measurement {
@@ -128,6 +142,7 @@ impl Measurement {
             Measurement::Pose(m) => m.t,
             Measurement::Gnss(m) => m.t,
             Measurement::Baro(m) => m.t,
+            Measurement::Mag(m) => m.t,
         }
     }
 }

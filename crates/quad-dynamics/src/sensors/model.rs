@@ -5,8 +5,8 @@ use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
-use super::config::{BaroConfig, GnssConfig, MocapConfig, SensorsConfig};
-use super::{BaroFix, GnssFix, ImuSample, Measurement, PoseFix, rng, streams};
+use super::config::{BaroConfig, GnssConfig, MagConfig, MocapConfig, SensorsConfig};
+use super::{BaroFix, GnssFix, ImuSample, MagFix, Measurement, PoseFix, rng, streams};
 use crate::error::{DynamicsError, Validator};
 use crate::rotation::rotation_matrix;
 use crate::state::{StateVector, block, idx};
@@ -106,6 +106,17 @@ impl Sensors {
             v.non_negative("sensors.baro.sigma_m", b.sigma_m);
             v.non_negative("sensors.baro.bias_random_walk_m_per_sqrt_s", b.bias_random_walk_m_per_sqrt_s);
         }
+        if let Some(m) = &config.mag {
+            fix_rate(&mut v, "sensors.mag.rate_hz", m.rate_hz);
+            let norm = Vector3::from(m.field_world).norm();
+            v.check(
+                norm.is_finite() && norm > 0.1,
+                "sensors.mag.field_world",
+                format!("{:?}", m.field_world),
+                "a finite field of norm > 0.1 (in units of its strength: about 1)",
+            );
+            v.non_negative("sensors.mag.sigma", m.sigma);
+        }
         v.finish()?;
 
         let dt = 1.0 / imu_rate_hz;
@@ -163,6 +174,12 @@ impl Sensors {
         usize::from(self.config.mocap.is_some())
             + usize::from(self.config.gnss.is_some())
             + usize::from(self.config.baro.is_some())
+            + usize::from(self.config.mag.is_some())
+    }
+
+    /// The magnetometer, if fitted.
+    pub fn mag(&self) -> Option<&MagConfig> {
+        self.config.mag.as_ref()
     }
 
     /// The state of a new flight with `seed`: one ChaCha8 stream per sensor ([`streams`]), the
@@ -176,6 +193,7 @@ impl Sensors {
             mocap_rng: rng(seed, streams::MOCAP),
             gnss_rng: rng(seed, streams::GNSS),
             baro_rng: rng(seed, streams::BARO),
+            mag_rng: rng(seed, streams::MAG),
             accel_bias,
             gyro_bias,
             baro_bias: 0.0,
@@ -184,6 +202,7 @@ impl Sensors {
             mocap_due: DueClock::default(),
             gnss_due: DueClock::default(),
             baro_due: DueClock::default(),
+            mag_due: DueClock::default(),
         }
     }
 
@@ -227,7 +246,8 @@ impl Sensors {
         }
     }
 
-    /// Appends to `out` every aiding fix due at `t`, in the order motion capture, GNSS, barometer.
+    /// Appends to `out` every aiding fix due at `t`, in the order motion capture, GNSS, barometer,
+    /// magnetometer.
     ///
     /// A sensor's first fix is at the first call's time `t0`; the `k`-th is due at
     /// `t0 + k / rate_hz` (due when `t >= next - 1e-9`). At most one fix per sensor per call: a
@@ -265,6 +285,14 @@ impl Sensors {
                 altitude: x[idx::POS + 2] + st.baro_bias + noise * b.sigma_m,
             }));
         }
+        if let Some(m) = &self.config.mag
+            && st.mag_due.take(t, m.rate_hz)
+        {
+            let r_bw = rotation_matrix(&block(x, idx::EULER));
+            let field_body =
+                r_bw.transpose() * Vector3::from(m.field_world) + normal3(&mut st.mag_rng) * m.sigma;
+            out.push(Measurement::Mag(MagFix { t, field_body }));
+        }
     }
 }
 
@@ -275,6 +303,7 @@ pub struct SensorState {
     mocap_rng: ChaCha8Rng,
     gnss_rng: ChaCha8Rng,
     baro_rng: ChaCha8Rng,
+    mag_rng: ChaCha8Rng,
     accel_bias: Vector3<f64>,
     gyro_bias: Vector3<f64>,
     baro_bias: f64,
@@ -283,6 +312,7 @@ pub struct SensorState {
     mocap_due: DueClock,
     gnss_due: DueClock,
     baro_due: DueClock,
+    mag_due: DueClock,
 }
 
 impl SensorState {
