@@ -304,7 +304,7 @@ fn the_realistic_world_of_the_star_config_is_valid() {
 fn the_estimate_on_the_star_stays_within_the_stated_bounds() {
     // docs/robustness.md states these bounds; the study measured (20 seeds) an estimate position
     // RMS of about 0.17 cm indoors and 13 cm outdoors for the controllers that did not crash;
-    // outdoors the attitude error is 2 cm-class GNSS-driven tilt plus the compass heading.
+    // outdoors the attitude error is the tilt error left by 10 Hz GNSS aiding plus the compass heading.
     let vehicle = Vehicle::paper();
     let cfg = ExperimentConfig::star();
     let path = RefPath::new(&cfg.trajectory).unwrap();
