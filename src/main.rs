@@ -234,7 +234,7 @@ fn run(cli: Cli) -> Result<()> {
 }
 
 /// The text of `path`, or of the embedded default `(name, text)`, with the name to report.
-fn read_or_default(path: &Option<PathBuf>, default: (&str, &str)) -> Result<(String, String)> {
+pub(crate) fn read_or_default(path: &Option<PathBuf>, default: (&str, &str)) -> Result<(String, String)> {
     match path {
         Some(p) => Ok((
             std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?,
@@ -538,7 +538,7 @@ fn write_figures(
 }
 
 /// The git revision of the working tree, with `-dirty` when tracked files have changes.
-fn git_revision() -> String {
+pub(crate) fn git_revision() -> String {
     let git = |args: &[&str]| {
         std::process::Command::new("git")
             .args(args)

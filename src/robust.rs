@@ -9,7 +9,7 @@ use experiments::robust::{ROBUST_TOML, RobustConfig, RobustOptions, Study, Study
 use experiments::store::write_bytes;
 use quad_dynamics::Vehicle;
 
-use crate::read_or_default;
+use crate::{git_revision, read_or_default};
 
 #[derive(clap::Args)]
 pub struct RobustArgs {
@@ -90,7 +90,23 @@ pub fn robust(args: RobustArgs) -> Result<()> {
         }
     })?;
     bar.finish_and_clear();
-    eprintln!("flew {flown} flights in {:.1} s with {jobs} jobs", t0.elapsed().as_secs_f64());
+    let wall_s = t0.elapsed().as_secs_f64();
+    eprintln!("flew {flown} flights in {wall_s:.1} s with {jobs} jobs");
+    // Provenance of this invocation (outside flights/, whose records stay byte-identical).
+    let started =
+        std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
+    let meta = serde_json::json!({
+        "study": name,
+        "git_revision": git_revision(),
+        "jobs": jobs,
+        "flights_flown": flown,
+        "wall_s": wall_s,
+        "finished_unix_s": started,
+    });
+    write_bytes(
+        &args.out.join(format!("invocation-{started}.json")),
+        serde_json::to_string_pretty(&meta)?.as_bytes(),
+    )?;
     write_report(&study, &args.out)
 }
 

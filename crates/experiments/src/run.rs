@@ -605,6 +605,7 @@ pub fn markdown(rows: &[RunRow]) -> String {
         )
     };
     let status = |r: &RunRow| match &r.crash {
+        Some(c) if r.status == "ok" => format!("crashed ({:?}) at {:.2} s", c.reason, c.t_s),
         Some(c) => format!("{}; crashed ({:?}) at {:.2} s", r.status, c.reason, c.t_s),
         None => r.status.clone(),
     };

@@ -317,6 +317,7 @@ fn the_estimate_on_the_star_stays_within_the_stated_bounds() {
             let f = fly_in(&pid, &vehicle, &path, &opts, &c, seed).unwrap();
             assert!(f.crash.is_none(), "{world} seed {seed}: {:?}", f.crash);
             let e = f.estimation.unwrap();
+            println!("{world} seed {seed}: {e:?}");
             assert!(e.position_rms_m < pos_rms && e.attitude_rms_rad < att_rms, "{world} seed {seed}: {e:?}");
         }
     }
