@@ -1,5 +1,6 @@
-//! Closed-loop flight speed: the 25.2 s star flown by the tuned PID in the ideal world, with the
-//! EKF on indoor sensors in the loop, and with the EKF plus light Dryden turbulence (the realistic
+//! Closed-loop flight speed: the 25.2 s star flown by pid-realistic (the PID tuned with the EKF in
+//! the loop, which flies every one of these to the end) in the ideal world, with the EKF on indoor
+//! sensors in the loop, and with the EKF plus light Dryden turbulence (the realistic
 //! condition of configs/star.toml). The target: a flight with sensors and EKF in the loop
 //! at least 1,000x faster than real time on one core (25.2 s of flight in under 25 ms).
 //!
@@ -18,7 +19,7 @@ fn flight(c: &mut Criterion) {
     let cfg = ExperimentConfig::star();
     let path = Path::new(&cfg.trajectory).unwrap();
     let opts = cfg.sim.options();
-    let text = experiments::run::bundled_controller("pid-tuned").unwrap();
+    let text = experiments::run::bundled_controller("pid-realistic").unwrap();
     let pid = control_pid::Cascade::from_toml(text, &vehicle, 1.0 / opts.tick_hz).unwrap();
     let ekf = ConditionsConfig { estimator: EstimatorKind::Ekf, ..ConditionsConfig::default() };
     let worlds = [
@@ -33,8 +34,9 @@ fn flight(c: &mut Criterion) {
         let conditions = Conditions::new(world, &opts, &vehicle).unwrap();
         g.bench_function(name, |b| {
             b.iter(|| {
-                let f = fly_in(&pid, &vehicle, &path, &opts, &conditions, black_box(1));
-                black_box(f.map(|f| f.metrics.axes[0].mae).unwrap_or(f64::NAN))
+                let f = fly_in(&pid, &vehicle, &path, &opts, &conditions, black_box(1)).unwrap();
+                assert!(f.crash.is_none(), "a benchmark flight crashed");
+                black_box(f.metrics.axes[0].mae)
             })
         });
     }

@@ -352,6 +352,23 @@ fn fly(args: FlyArgs) -> Result<()> {
     for (name, a) in AXES.iter().zip(&flight.metrics.axes) {
         println!("| {name} | {:.4e} | {:.4e} | {:.4e} | {:.4e} |", a.mae, a.mse, a.ise, a.max);
     }
+    let u = &flight.metrics.rotors;
+    eprintln!(
+        "rotors: {:.1} J, largest speed {:.1} rad/s, {:.3} s saturated",
+        u.energy_j, u.max_speed_rad_s, u.saturated_s
+    );
+    if let Some(e) = &flight.estimation {
+        eprintln!(
+            "estimate (what the controller flew on) against the truth: position RMS {:.3e} m (max {:.3e}), attitude RMS {:.3e} rad",
+            e.position_rms_m, e.position_max_m, e.attitude_rms_rad
+        );
+    }
+    if let Some(c) = &flight.crash {
+        eprintln!(
+            "CRASHED ({:?}) at {:.3} s; the metrics above include the flight after it",
+            c.reason, c.t_s
+        );
+    }
     eprintln!(
         "{}{name}: {:.1} s flown in {:.3} s, {} of {} ticks with rotor clipping",
         if args.pinn_weights.is_some() { "PINN controller around " } else { "" },

@@ -4,8 +4,8 @@
 //! - prediction `P = F P F^T + Q` ([`propagate`]) on 3 x 3 blocks: most blocks of `F` are the
 //!   identity or zero ([`StepJacobian`]) and `Q` is block diagonal apart from `Q_pv`
 //!   ([`ProcessNoise`]); only the upper block triangle is computed, the lower one mirrored;
-//! - the Joseph-form update ([`joseph_update`]) for a fix whose `H` selects error states (every
-//!   fix of the filter: motion capture, GNSS, barometer), where `H P`, `P H^T` and `H P H^T`
+//! - the Joseph-form update ([`joseph_update`]) for a fix whose `H` selects error states (motion
+//!   capture, GNSS, barometer; the magnetometer's is not a selection and takes the dense update), where `H P`, `P H^T` and `H P H^T`
 //!   are rows, columns and entries of `P`.
 //!
 //! Both compute the same expressions as the dense products (the skipped terms are exact zeros and

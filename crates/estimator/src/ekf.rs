@@ -302,7 +302,8 @@ impl Ekf {
     }
 
     /// The Kalman update of a linearised fix `r = H dx + n`, `n ~ N(0, diag(noise_var))`, whose
-    /// `H` selects the error states `h` (row `m` of `H` is `e_h[m]^T`; every fix of this filter):
+    /// `H` selects the error states `h` (row `m` of `H` is `e_h[m]^T`; every fix but the
+    /// magnetometer's):
     /// `S = H P H^T + R`, `K = P H^T S^-1`, `dx = K r`, Joseph form
     /// `P = (I - K H) P (I - K H)^T + K R K^T` ([`crate::covariance::joseph_update`]), then the
     /// error is injected into the nominal state and reset ([`Ekf::inject`], which symmetrises).

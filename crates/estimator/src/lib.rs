@@ -1,9 +1,9 @@
 //! # estimator
 //!
 //! State estimation for the quadcopter: an error-state extended Kalman filter ([`Ekf`]) that
-//! fuses an IMU with motion capture, GNSS and a barometer (the measurement types of
-//! `quad_dynamics::sensors`), and the [`Estimator`] trait the controllers fly through. It knows no
-//! controller.
+//! fuses an IMU with motion capture, GNSS, a barometer and a magnetometer (the measurement types
+//! of `quad_dynamics::sensors`), behind the [`Estimator`] trait. It knows no controller: it gives
+//! an estimate (and `EkfState::state_vector`, the plant's state layout that the controllers read).
 //!
 //! Frames: world ENU (z up), body FLU, attitude a unit quaternion body -> world, ZYX Euler angles
 //! for the plant's state vector. The filter has 15 error states

@@ -7,7 +7,7 @@
 //! ```toml
 //! [conditions]
 //! estimator = "ekf"          # "truth" (the controller reads the true state) or "ekf"
-//! sensors = "indoor"         # "indoor": IMU + motion capture; "outdoor": IMU + GNSS + baro
+//! sensors = "indoor"         # "indoor": IMU + motion capture; "outdoor": IMU + GNSS + baro + compass
 //! [conditions.wind]
 //! kind = "dryden"
 //! severity = "light"
@@ -248,9 +248,9 @@ impl Conditions {
             return Err(ConditionsError::Invalid(errors));
         }
         config.mismatch.apply(nominal).validate()?;
-        // The wind is checked now (with a placeholder seed and a short realisation); each flight
-        // draws its own.
-        wind_of(&config.wind, 0, 1.0)?;
+        // The wind is checked now (with a placeholder seed, over the options' duration); each
+        // flight draws its own realisation, as long as the flight.
+        wind_of(&config.wind, 0, sim.duration_s)?;
         let in_loop = match config.estimator {
             EstimatorKind::Truth => None,
             EstimatorKind::Ekf => {
@@ -277,7 +277,8 @@ impl Conditions {
 }
 
 /// The wind of a flight: the config's, with random winds drawn from the flight's seed (added to
-/// the config's own seed) and a Dryden realisation covering the flight.
+/// the config's own seed) and a Dryden realisation covering the flight (its `duration_s` is
+/// replaced by the flight's length plus 1 s: a realisation's values do not depend on its length).
 pub fn wind_of(
     cfg: &WindConfig,
     flight_seed: u64,

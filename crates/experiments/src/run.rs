@@ -413,6 +413,8 @@ impl Bench<'_> {
                 again.outcome = Outcome::FlightFailed;
                 again.status = format!("the flight stopped: {e}");
                 again.metrics = None;
+                again.crash = None;
+                again.estimation = None;
                 again.record = None;
             }
         }

@@ -306,7 +306,11 @@ pub fn tune_in(
                     best_eval = e;
                     improved = true;
                 }
-                progress(evals, best_eval.margin_violation + best_eval.realistic_clipped, best_eval.cost);
+                progress(
+                    evals,
+                    best_eval.margin_violation.saturating_add(best_eval.realistic_clipped),
+                    best_eval.cost,
+                );
             }
         }
         if !improved {

@@ -51,7 +51,7 @@
 //! horizontal part), v is horizontal and to its left (`e_z x e_u`), w is world z. The gaussian
 //! numbers are `rand_distr::StandardNormal` draws from `ChaCha8Rng::seed_from_u64(seed)` switched
 //! to stream [`TURBULENCE_STREAM`] (`sensors::streams::TURBULENCE`; the sensors use streams 1 to
-//! 4, so adding turbulence never changes their noise), drawn per sample in the order u, v (2),
+//! 5, so adding turbulence never changes their noise), drawn per sample in the order u, v (2),
 //! w (2): a longer realisation begins with the shorter one.
 //!
 //! The low-altitude model is given from 10 ft: lower altitudes are evaluated at 10 ft
@@ -83,7 +83,7 @@ pub const DEFAULT_DURATION_S: f64 = 60.0;
 pub const DEFAULT_SAMPLE_S: f64 = 5e-3;
 /// Largest number of intervals `duration_s / sample_s` of a realisation.
 pub const MAX_SAMPLES: f64 = 1e7;
-/// The ChaCha8 stream reserved for turbulence (the sensors use streams 1 to 4).
+/// The ChaCha8 stream reserved for turbulence (the sensors use streams 1 to 5).
 pub const TURBULENCE_STREAM: u64 = crate::sensors::streams::TURBULENCE;
 
 /// The standard's turbulence severities, by the wind speed at 6 m (20 ft).

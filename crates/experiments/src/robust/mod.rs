@@ -16,11 +16,13 @@
 //!
 //! Results go to one directory: `study.toml` (the resolved study), `pinns/OPT.json` (the training
 //! row) and `weights/OPT.txt`, and `flights/ID.json` ([`FlightRecord`]), each written atomically;
-//! an existing record means a finished flight, so a study stopped at any point continues with
-//! `resume`. Flights run in parallel on a rayon pool, each on one thread; records hold no wall
-//! times, so any `jobs` gives byte-identical files. A crash (ground contact, tilt beyond the
+//! an existing record means a finished flight (checked to be its unit's on resume), so a study
+//! stopped at any point continues with `resume`. Flights run in parallel on a rayon pool, each on
+//! one thread; flight records hold no wall times, so any `jobs` gives byte-identical flight files. A crash (ground contact, tilt beyond the
 //! limit, position error beyond the limit, a non-finite state) is the outcome of a flight, not an
-//! error of the program.
+//! error of the program. (The flight records are byte-identical for any `jobs`; the PINN's
+//! training record keeps its wall time, and each invocation writes `invocation-T.json` with its
+//! git revision, jobs and wall time.)
 
 pub mod report;
 
@@ -297,7 +299,7 @@ pub struct Study {
 }
 
 /// Limits that keep a study within what a machine can do.
-const MAX_SEEDS: usize = 10_000;
+const MAX_SEEDS: usize = 1_000;
 const MAX_FLIGHTS: usize = 1_000_000;
 
 impl Study {
@@ -374,6 +376,34 @@ impl Study {
         }
         if conditions.is_empty() {
             return Err(invalid("condition", "[]", "at least one [[condition]]"));
+        }
+        // Names become file names: two that share a file name would share records.
+        for (i, c) in conditions.iter().enumerate() {
+            if let Some(other) = conditions[..i].iter().find(|o| slug(&o.name) == slug(&c.name)) {
+                return Err(invalid(
+                    "condition.name",
+                    &c.name,
+                    format!(
+                        "a name whose file form `{}` no other condition has (`{}` has it)",
+                        slug(&c.name),
+                        other.name
+                    ),
+                ));
+            }
+        }
+        let mut controllers: Vec<String> = prepared.baselines.iter().map(|(n, _)| slug(n)).collect();
+        controllers.extend(pinn_cascades.iter().map(|(n, _)| format!("pinn-in-{}", slug(n))));
+        for (i, c) in controllers.iter().enumerate() {
+            if controllers[..i].contains(c) {
+                return Err(invalid("run.controllers / study.pinn_cascades", c, "each controller once"));
+            }
+        }
+        if s.base_seed.checked_add(s.seeds as u64).is_none() {
+            return Err(invalid(
+                "study.base_seed",
+                s.base_seed,
+                "a seed that leaves room for study.seeds more",
+            ));
         }
         let controllers = prepared.baselines.len() + config.run.optimizers.len() * pinn_cascades.len();
         let flights = conditions.len() * controllers * s.seeds;
@@ -622,9 +652,24 @@ pub fn run_study(
     let units = study.units();
     let mut todo = Vec::new();
     for unit in units {
-        let file = flights_dir.join(format!("{}.json", study.id(&unit)));
+        let id = study.id(&unit);
+        let file = flights_dir.join(format!("{id}.json"));
         if !file.exists() {
             todo.push(unit);
+            continue;
+        }
+        // A kept record must be this unit's.
+        let rec: FlightRecord = read_json(&file)?;
+        let seed = study.config.study.base_seed + unit.seed_index as u64;
+        let cond = &study.conditions[unit.condition].name;
+        if rec.id != id || &rec.condition != cond || rec.controller != unit.controller || rec.seed != seed {
+            return Err(StudyError::Corrupt {
+                file,
+                message: format!(
+                    "holds {} / {:?} / seed {}, not {cond} / {:?} / seed {seed}",
+                    rec.condition, rec.controller, rec.seed, unit.controller
+                ),
+            });
         }
     }
     let skipped = study.units().len() - todo.len();

@@ -75,6 +75,8 @@ pub struct Cell {
     pub max_position_error_m: f64,
     /// Rotor energy, J.
     pub energy_j: Stat,
+    /// The largest rotor speed of a flight, rad/s.
+    pub max_rotor_speed_rad_s: Stat,
     /// Time saturated, s.
     pub saturated_s: Stat,
     /// RMS of the estimator's position error, m (absent with the truth in the loop).
@@ -145,6 +147,7 @@ pub fn build(
                     .into_iter()
                     .fold(f64::NAN, f64::max),
                 energy_j: Stat::of(&metric(&|r| m(r).rotors.energy_j)),
+                max_rotor_speed_rad_s: Stat::of(&metric(&|r| m(r).rotors.max_speed_rad_s)),
                 saturated_s: Stat::of(&metric(&|r| m(r).rotors.saturated_s)),
                 estimate_position_rms_m: (!est.is_empty()).then(|| Stat::of(&est)),
                 position_vs_reference: None,
@@ -208,11 +211,11 @@ impl Report {
              mean MAE to the same controller's in `{}`.\n\n",
             self.reference, self.reference
         );
-        s += "| condition | controller | crashed | position MAE (cm) | attitude MAE (mrad) | max position error (cm) | energy (J) | saturated (s) | estimate position RMS (cm) | position vs ref | attitude vs ref |\n";
-        s += "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n";
+        s += "| condition | controller | crashed | position MAE (cm) | attitude MAE (mrad) | max position error (cm) | energy (J) | largest rotor speed (rad/s) | saturated (s) | estimate position RMS (cm) | position vs ref | attitude vs ref |\n";
+        s += "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n";
         for c in &self.cells {
             s += &format!(
-                "| {} | {} | {}/{} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
+                "| {} | {} | {}/{} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
                 c.condition,
                 c.controller,
                 c.crashed,
@@ -225,6 +228,7 @@ impl Report {
                     format!("{:.2}", c.max_position_error_m * 100.0)
                 },
                 pm(&c.energy_j, 1.0, 0),
+                pm(&c.max_rotor_speed_rad_s, 1.0, 0),
                 pm(&c.saturated_s, 1.0, 3),
                 c.estimate_position_rms_m.as_ref().map_or("-".into(), |e| pm(e, 100.0, 2)),
                 ratio(c.position_vs_reference),
@@ -237,12 +241,12 @@ impl Report {
     /// The cells as CSV (SI units).
     pub fn csv(&self) -> String {
         let mut s = String::from(
-            "condition,controller,flights,crashed,position_mae_m,position_mae_ci95_m,attitude_mae_rad,attitude_mae_ci95_rad,max_position_error_m,energy_j,energy_ci95_j,saturated_s,estimate_position_rms_m,position_vs_reference,attitude_vs_reference\n",
+            "condition,controller,flights,crashed,position_mae_m,position_mae_ci95_m,attitude_mae_rad,attitude_mae_ci95_rad,max_position_error_m,energy_j,energy_ci95_j,max_rotor_speed_rad_s,saturated_s,estimate_position_rms_m,position_vs_reference,attitude_vs_reference\n",
         );
         let opt = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v:?}"));
         for c in &self.cells {
             s += &format!(
-                "\"{}\",\"{}\",{},{},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{},{},{}\n",
+                "\"{}\",\"{}\",{},{},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{},{},{}\n",
                 c.condition,
                 c.controller,
                 c.flights,
@@ -254,6 +258,7 @@ impl Report {
                 c.max_position_error_m,
                 c.energy_j.mean,
                 c.energy_j.ci95,
+                c.max_rotor_speed_rad_s.mean,
                 c.saturated_s.mean,
                 opt(c.estimate_position_rms_m.map(|e| e.mean)),
                 opt(c.position_vs_reference),

@@ -3,7 +3,7 @@
 //! An IMU (specific force and angular rate in the body frame, with white noise, turn-on bias and
 //! bias random walk, optional lever arm) sampled at the controller rate, and position fixes at
 //! their own rates: motion capture (position and attitude), GNSS-like position and velocity, a
-//! barometer-like altitude. Every sensor draws from its own ChaCha8 stream of the flight's seed,
+//! barometer-like altitude and a magnetometer (the Earth's field in the body frame). Every sensor draws from its own ChaCha8 stream of the flight's seed,
 //! so adding or removing one sensor never changes another's samples.
 //!
 //! Raw configs ([`SensorsConfig`] and its parts) are validated into [`Sensors`] for an IMU rate
