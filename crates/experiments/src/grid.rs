@@ -37,7 +37,7 @@ use crate::config::{ExperimentConfig, RunConfig, RunOptimizer, SimConfig};
 use crate::pinn::PinnOptions;
 use crate::replay::save_trajectory_csv;
 use crate::run::{Bench, Prepared, RunError, RunRow, SweepSettings, Training, no_stable_rate, prepare};
-use crate::store::{slug, write_bytes};
+use crate::store::{ReadError, json, json_files, read_json, slug, write_bytes};
 use crate::trajectory::TrajectoryConfig;
 
 /// configs/ablation.toml, compiled in: the paper's grid.
@@ -379,6 +379,15 @@ pub struct SweepTiming {
     pub wall_s: f64,
 }
 
+impl From<ReadError> for GridError {
+    fn from(e: ReadError) -> Self {
+        match e {
+            ReadError::Io(e) => Self::Io(e),
+            ReadError::Corrupt { file, message } => Self::Corrupt { file, message },
+        }
+    }
+}
+
 /// A validated grid, ready to run.
 #[derive(Debug, Clone)]
 pub struct Grid {
@@ -627,18 +636,6 @@ pub struct AblateSummary {
     pub skipped: usize,
 }
 
-fn read_json<T: serde::de::DeserializeOwned>(file: &FsPath) -> Result<T, GridError> {
-    let text = std::fs::read(file)?;
-    serde_json::from_slice(&text)
-        .map_err(|e| GridError::Corrupt { file: file.to_path_buf(), message: e.to_string() })
-}
-
-fn json<T: Serialize>(value: &T) -> Vec<u8> {
-    let mut v = serde_json::to_vec_pretty(value).expect("records serialize");
-    v.push(b'\n');
-    v
-}
-
 /// Runs `opts.shard` of the grid into `opts.out`; see the module docs.
 pub fn ablate(
     grid: &Grid,
@@ -744,21 +741,7 @@ pub fn load(dir: &FsPath) -> Result<(GridConfig, Vec<RunRecord>, Vec<SweepRecord
         .map_err(|e| std::io::Error::new(e.kind(), format!("reading {}: {e}", grid_file.display())))?;
     let cfg = GridConfig::from_toml(&text)
         .map_err(|e| GridError::Corrupt { file: grid_file.clone(), message: e.to_string() })?;
-    let jsons = |sub: &str| -> Result<Vec<PathBuf>, GridError> {
-        let d = dir.join(sub);
-        if !d.exists() {
-            return Ok(Vec::new());
-        }
-        let mut files: Vec<PathBuf> = std::fs::read_dir(&d)?
-            .filter_map(|e| e.ok().map(|e| e.path()))
-            .filter(|p| {
-                p.extension().is_some_and(|x| x == "json")
-                    && !p.file_name().is_some_and(|n| n.to_string_lossy().starts_with('.'))
-            })
-            .collect();
-        files.sort();
-        Ok(files)
-    };
+    let jsons = |sub: &str| json_files(&dir.join(sub));
     let runs = jsons("runs")?.iter().map(|f| read_json(f)).collect::<Result<_, _>>()?;
     let sweeps = jsons("sweeps")?.iter().map(|f| read_json(f)).collect::<Result<_, _>>()?;
     Ok((cfg, runs, sweeps))

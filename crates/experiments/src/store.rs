@@ -45,6 +45,54 @@ pub fn slug(name: &str) -> String {
     s.trim_matches('_').to_string()
 }
 
+/// A record as written: pretty JSON with a final newline.
+pub fn json<T: serde::Serialize>(value: &T) -> Vec<u8> {
+    let mut v = serde_json::to_vec_pretty(value).expect("records serialize");
+    v.push(b'\n');
+    v
+}
+
+/// Why a record could not be read.
+#[derive(Debug, thiserror::Error)]
+pub enum ReadError {
+    /// Reading failed (the message names the file).
+    #[error(transparent)]
+    Io(#[from] std::io::Error),
+    /// The file does not parse as the record.
+    #[error("{file}: {message}")]
+    Corrupt {
+        /// The file.
+        file: std::path::PathBuf,
+        /// The parser's message.
+        message: String,
+    },
+}
+
+/// Reads a JSON record.
+pub fn read_json<T: serde::de::DeserializeOwned>(file: &Path) -> Result<T, ReadError> {
+    let text = std::fs::read(file).map_err(|e| with_path(e, "reading", file))?;
+    serde_json::from_slice(&text)
+        .map_err(|e| ReadError::Corrupt { file: file.to_path_buf(), message: e.to_string() })
+}
+
+/// The `.json` files of `dir`, sorted (none when it does not exist); hidden files, such as the
+/// temporaries of a killed writer, are skipped.
+pub fn json_files(dir: &Path) -> std::io::Result<Vec<std::path::PathBuf>> {
+    if !dir.exists() {
+        return Ok(Vec::new());
+    }
+    let mut files = Vec::new();
+    for entry in std::fs::read_dir(dir).map_err(|e| with_path(e, "listing", dir))? {
+        let p = entry.map_err(|e| with_path(e, "listing", dir))?.path();
+        let hidden = p.file_name().is_some_and(|n| n.to_string_lossy().starts_with('.'));
+        if p.extension().is_some_and(|x| x == "json") && !hidden {
+            files.push(p);
+        }
+    }
+    files.sort();
+    Ok(files)
+}
+
 fn with_path(e: std::io::Error, what: &str, path: &Path) -> std::io::Error {
     std::io::Error::new(e.kind(), format!("{what} {}: {e}", path.display()))
 }

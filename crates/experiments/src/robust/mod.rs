@@ -40,7 +40,7 @@ use crate::flight::{
 };
 use crate::pinn::{PinnController, PinnOptions, Plan};
 use crate::run::{Bench, Prepared, RunError, RunRow, prepare};
-use crate::store::{slug, write_bytes};
+use crate::store::{ReadError, json, json_files, read_json, slug, write_bytes};
 use crate::trajectory::{Path, TrajectoryConfig};
 
 /// configs/robust.toml, compiled in: the default study.
@@ -201,6 +201,15 @@ pub enum StudyError {
     /// Reading or writing failed.
     #[error(transparent)]
     Io(#[from] std::io::Error),
+}
+
+impl From<ReadError> for StudyError {
+    fn from(e: ReadError) -> Self {
+        match e {
+            ReadError::Io(e) => Self::Io(e),
+            ReadError::Corrupt { file, message } => Self::Corrupt { file, message },
+        }
+    }
 }
 
 fn invalid(name: impl Into<String>, value: impl ToString, expected: impl Into<String>) -> StudyError {
@@ -611,18 +620,6 @@ pub enum StudyEvent {
     Flown,
 }
 
-fn json<T: Serialize>(value: &T) -> Vec<u8> {
-    let mut v = serde_json::to_vec_pretty(value).expect("records serialize");
-    v.push(b'\n');
-    v
-}
-
-fn read_json<T: serde::de::DeserializeOwned>(file: &FsPath) -> Result<T, StudyError> {
-    let text = std::fs::read(file)?;
-    serde_json::from_slice(&text)
-        .map_err(|e| StudyError::Corrupt { file: file.to_path_buf(), message: e.to_string() })
-}
-
 /// The training record of a study's PINN (`pinns/OPT.json`).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct PinnRecord {
@@ -748,21 +745,7 @@ pub fn load(dir: &FsPath) -> Result<(RobustConfig, Vec<PinnRecord>, Vec<FlightRe
     let text = std::fs::read_to_string(&file)
         .map_err(|e| std::io::Error::new(e.kind(), format!("reading {}: {e}", file.display())))?;
     let cfg = RobustConfig::from_toml(&text)?;
-    let jsons = |sub: &str| -> Result<Vec<PathBuf>, StudyError> {
-        let d = dir.join(sub);
-        if !d.exists() {
-            return Ok(Vec::new());
-        }
-        let mut files: Vec<PathBuf> = std::fs::read_dir(&d)?
-            .filter_map(|e| e.ok().map(|e| e.path()))
-            .filter(|p| {
-                p.extension().is_some_and(|x| x == "json")
-                    && !p.file_name().is_some_and(|n| n.to_string_lossy().starts_with('.'))
-            })
-            .collect();
-        files.sort();
-        Ok(files)
-    };
+    let jsons = |sub: &str| json_files(&dir.join(sub));
     let pinns = jsons("pinns")?.iter().map(|f| read_json(f)).collect::<Result<_, _>>()?;
     let flights = jsons("flights")?.iter().map(|f| read_json(f)).collect::<Result<_, _>>()?;
     Ok((cfg, pinns, flights))

@@ -281,16 +281,16 @@ impl Report {
         {
             let root = SVGBackend::with_string(&mut svg, (1400, 520)).into_drawing_area();
             root.fill(&WHITE).map_err(|x| e(&x))?;
-            let root = root.titled(title, ("sans-serif", 22)).map_err(|x| e(&x))?;
+            let title = format!("{title} (hollow circles: some seeds crashed, the mean is over the others)");
+            let root = root.titled(&title, ("sans-serif", 22)).map_err(|x| e(&x))?;
             let panels = root.split_evenly((1, 2));
             let (x0, x1) =
                 points.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p.1), b.max(p.1)));
             let pad = ((x1 - x0) * 0.05).max(1e-6);
             for (k, panel) in panels.iter().enumerate() {
-                let (label, scale) =
-                    if k == 0 { ("position MAE (m)", 1.0) } else { ("attitude MAE (rad)", 1.0) };
+                let label = if k == 0 { "position MAE (m)" } else { "attitude MAE (rad)" };
                 let pick = |c: &Cell| if k == 0 { c.position_mae_m } else { c.attitude_mae_rad };
-                // Each controller's (value, lo, mean, hi) at the points it flew without crashing.
+                // Each controller's points with flights that did not crash (hollow: some crashed).
                 let lines: Vec<(String, Vec<Band>)> = self
                     .controllers
                     .iter()
@@ -305,19 +305,20 @@ impl Report {
                                 let s = pick(c);
                                 (s.n > 0 && s.mean > 0.0).then(|| {
                                     let h = if s.ci95.is_nan() { 0.0 } else { s.ci95 };
-                                    (
-                                        *v,
-                                        ((s.mean - h).max(s.mean * 0.1)) * scale,
-                                        s.mean * scale,
-                                        (s.mean + h) * scale,
-                                    )
+                                    Band {
+                                        value: *v,
+                                        lo: (s.mean - h).max(s.mean * 0.1),
+                                        mean: s.mean,
+                                        hi: s.mean + h,
+                                        some_crashed: c.crashed > 0,
+                                    }
                                 })
                             })
                             .collect();
                         (ctl.clone(), pts)
                     })
                     .collect();
-                let all = lines.iter().flat_map(|l| l.1.iter().flat_map(|p| [p.1, p.3]));
+                let all = lines.iter().flat_map(|l| l.1.iter().flat_map(|p| [p.lo, p.hi]));
                 let (lo, hi) = all.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
                 let (lo, hi) = if lo.is_finite() { (lo / 1.5, hi * 1.5) } else { (1e-6, 1.0) };
                 let mut chart = ChartBuilder::on(panel)
@@ -329,22 +330,28 @@ impl Report {
                 chart.configure_mesh().x_desc(x_label).y_desc(label).draw().map_err(|x| e(&x))?;
                 for (i, (name, pts)) in lines.iter().enumerate() {
                     let color = crate::figures::color(i);
-                    let mut band: Vec<(f64, f64)> = pts.iter().map(|p| (p.0, p.3)).collect();
-                    band.extend(pts.iter().rev().map(|p| (p.0, p.1)));
+                    let mut band: Vec<(f64, f64)> = pts.iter().map(|p| (p.value, p.hi)).collect();
+                    band.extend(pts.iter().rev().map(|p| (p.value, p.lo)));
                     if band.len() >= 3 {
                         chart
                             .draw_series(std::iter::once(Polygon::new(band, color.mix(0.15))))
                             .map_err(|x| e(&x))?;
                     }
                     chart
-                        .draw_series(LineSeries::new(pts.iter().map(|p| (p.0, p.2)), color.stroke_width(2)))
+                        .draw_series(LineSeries::new(
+                            pts.iter().map(|p| (p.value, p.mean)),
+                            color.stroke_width(2),
+                        ))
                         .map_err(|x| e(&x))?
                         .label(name.clone())
                         .legend(move |(x, y)| {
                             PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
                         });
                     chart
-                        .draw_series(pts.iter().map(|p| Circle::new((p.0, p.2), 3, color.filled())))
+                        .draw_series(pts.iter().map(|p| {
+                            let style = if p.some_crashed { color.stroke_width(2) } else { color.filled() };
+                            Circle::new((p.value, p.mean), if p.some_crashed { 6 } else { 3 }, style)
+                        }))
                         .map_err(|x| e(&x))?;
                 }
                 chart
@@ -361,8 +368,16 @@ impl Report {
     }
 }
 
-/// One point of a sweep figure's line: `(value, lower, mean, upper)`.
-type Band = (f64, f64, f64, f64);
+/// One point of a sweep figure's line.
+#[derive(Debug, Clone, Copy)]
+struct Band {
+    value: f64,
+    lo: f64,
+    mean: f64,
+    hi: f64,
+    /// Some seeds crashed: the mean is over the survivors (drawn hollow).
+    some_crashed: bool,
+}
 
 /// A sweep of a study file: its name, the x axis label, and `(condition, value)` per point.
 #[derive(Debug, Clone, PartialEq)]
