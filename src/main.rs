@@ -50,12 +50,12 @@ struct FlyArgs {
     /// Vehicle parameters (TOML); default: the paper's vehicle (compiled in)
     #[arg(long)]
     vehicle: Option<PathBuf>,
-    /// Extra command latency, s
-    #[arg(long, default_value_t = 0.0)]
-    latency_s: f64,
-    /// Factor on the motor time constant (1.5: motors 1.5x slower)
-    #[arg(long, default_value_t = 1.0)]
-    motor_slowdown: f64,
+    /// Extra command latency, s (conditions.mismatch.latency_s)
+    #[arg(long)]
+    latency_s: Option<f64>,
+    /// Factor on the motor time constant, 1.5: motors 1.5x slower (conditions.mismatch.motor_time_factor)
+    #[arg(long)]
+    motor_slowdown: Option<f64>,
     /// Write the flown trajectory as CSV here
     #[arg(long)]
     out: Option<PathBuf>,
@@ -421,11 +421,11 @@ fn fly_conditions(
     if let Some(f) = args.thrust_factor {
         c.mismatch.thrust_coeff_factor = f;
     }
-    if args.latency_s != 0.0 {
-        c.mismatch.latency_s = args.latency_s;
+    if let Some(l) = args.latency_s {
+        c.mismatch.latency_s = l;
     }
-    if args.motor_slowdown != 1.0 {
-        c.mismatch.motor_time_factor = args.motor_slowdown;
+    if let Some(f) = args.motor_slowdown {
+        c.mismatch.motor_time_factor = f;
     }
     Ok(Conditions::new(c, opts, vehicle)?)
 }

@@ -218,6 +218,11 @@ impl ConditionsConfig {
         }
     }
 
+    /// Whether this is the default section, every field unset (what configs leave out when written).
+    pub fn is_default(&self) -> bool {
+        *self == Self::default()
+    }
+
     /// Whether these are the ideal conditions (the truth, still air, the nominal vehicle).
     pub fn is_ideal(&self) -> bool {
         self.estimator == EstimatorKind::Truth

@@ -37,7 +37,7 @@ pub struct ExperimentConfig {
     /// The realistic conditions `quadpinn run` flies every controller in beside the ideal world,
     /// and `quadpinn fly --config-conditions` and `quadpinn tune --realistic` fly in (ideal when
     /// absent).
-    #[serde(default, skip_serializing_if = "ConditionsConfig::is_ideal")]
+    #[serde(default, skip_serializing_if = "ConditionsConfig::is_default")]
     pub conditions: ConditionsConfig,
 }
 

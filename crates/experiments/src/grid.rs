@@ -101,7 +101,7 @@ pub struct GridConfig {
     pub grid: GridAxes,
     /// The conditions every flight of the grid flies in (ideal when absent; the PINNs are trained
     /// on the nominal model whatever the conditions).
-    #[serde(default, skip_serializing_if = "ConditionsConfig::is_ideal")]
+    #[serde(default, skip_serializing_if = "ConditionsConfig::is_default")]
     pub conditions: ConditionsConfig,
 }
 
