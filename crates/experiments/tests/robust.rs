@@ -319,6 +319,9 @@ fn the_estimate_on_the_star_stays_within_the_stated_bounds() {
             let e = f.estimation.unwrap();
             println!("{world} seed {seed}: {e:?}");
             assert!(e.position_rms_m < pos_rms && e.attitude_rms_rad < att_rms, "{world} seed {seed}: {e:?}");
+            // Motion capture at 100 Hz over 25.2 s, or GNSS 10 Hz + baro 50 Hz + compass 50 Hz.
+            let fixes = if world == "indoor" { 2521 } else { 253 + 1261 + 1261 };
+            assert_eq!((e.fixes_applied, e.fixes_refused), (fixes, 0), "{world} seed {seed}");
         }
     }
 }

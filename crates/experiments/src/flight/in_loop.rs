@@ -24,6 +24,13 @@ pub struct EstimationErrors {
     pub attitude_rms_rad: f64,
     /// Largest attitude error angle, rad.
     pub attitude_max_rad: f64,
+    /// Fixes the filter applied.
+    #[serde(default)]
+    pub fixes_applied: usize,
+    /// Fixes it could not use (a non-finite residual or an innovation covariance that is not
+    /// positive definite) or its gate rejected: nothing is dropped silently.
+    #[serde(default)]
+    pub fixes_refused: usize,
 }
 
 /// One flight's estimator: the sensors' and the filter's state, and the error sums.
@@ -37,6 +44,8 @@ pub(super) struct Running<'a> {
     sums: [f64; 3],
     max: [f64; 2],
     ticks: usize,
+    applied: usize,
+    refused: usize,
 }
 
 impl InLoop {
@@ -62,6 +71,8 @@ impl InLoop {
             sums: [0.0; 3],
             max: [0.0; 2],
             ticks: 0,
+            applied: 0,
+            refused: 0,
         }
     }
 }
@@ -75,7 +86,11 @@ impl Running<'_> {
         self.fixes.clear();
         self.sensors.measure(&mut self.sensor_state, t, x, &mut self.fixes);
         for m in &self.fixes {
-            self.ekf.correct(&mut self.filter, m);
+            if self.ekf.correct(&mut self.filter, m).is_accepted() {
+                self.applied += 1;
+            } else {
+                self.refused += 1;
+            }
         }
         // The nominal state is the estimate; its covariance (`Ekf::estimate`) is not needed here.
         let est = self.filter.nominal();
@@ -102,6 +117,8 @@ impl Running<'_> {
             velocity_rms_m_s: (self.sums[1] / n).sqrt(),
             attitude_rms_rad: (self.sums[2] / n).sqrt(),
             attitude_max_rad: self.max[1],
+            fixes_applied: self.applied,
+            fixes_refused: self.refused,
         }
     }
 }
