@@ -281,19 +281,10 @@ impl Ekf {
         let p = &st.covariance;
         let pht: SMatrix<f64, ERROR_DIM, M> = p * h.transpose();
         let noise = SMatrix::<f64, M, M>::from_diagonal(noise_var);
-        let s = h * pht + noise;
-        let Some(chol) = s.cholesky() else {
-            return Correction::Unusable { dim: M };
+        let (k, nis) = match self.gated_gain(r, &pht, h * pht + noise) {
+            Ok(g) => g,
+            Err(refused) => return refused,
         };
-        let nis = mahalanobis_squared(r, chol.l_dirty());
-        if !nis.is_finite() {
-            return Correction::Unusable { dim: M };
-        }
-        let threshold = self.gate_threshold(M);
-        if nis > threshold {
-            return Correction::Rejected { nis, dim: M, threshold };
-        }
-        let k = gain(&pht, chol.l_dirty());
         let dx: ErrorVector = k * r;
         let l = ErrorMatrix::identity() - k * h;
         st.covariance = l * p * l.transpose() + k * noise * k.transpose();
@@ -321,22 +312,35 @@ impl Ekf {
         let pht = select_columns(p, h);
         let s =
             SMatrix::<f64, M, M>::from_fn(|i, j| pht[(h[i], j)] + if i == j { noise_var[i] } else { 0.0 });
-        let Some(chol) = s.cholesky() else {
-            return Correction::Unusable { dim: M };
+        let (k, nis) = match self.gated_gain(r, &pht, s) {
+            Ok(g) => g,
+            Err(refused) => return refused,
         };
-        let nis = mahalanobis_squared(r, chol.l_dirty());
-        if !nis.is_finite() {
-            return Correction::Unusable { dim: M };
-        }
-        let threshold = self.gate_threshold(M);
-        if nis > threshold {
-            return Correction::Rejected { nis, dim: M, threshold };
-        }
-        let k = gain(&pht, chol.l_dirty());
         let dx: ErrorVector = k * r;
         st.covariance = joseph_update(p, &pht, &k, h, noise_var);
         Self::inject(st, &dx);
         Correction::Accepted { nis, dim: M }
+    }
+
+    /// The gain `K = P H^T S^-1` of a fix with innovation covariance `s` and its normalised
+    /// innovation squared, or the refusal: `Unusable` when `s` is not positive definite or the NIS
+    /// not finite, `Rejected` beyond the gate.
+    fn gated_gain<const M: usize>(
+        &self,
+        r: &SVector<f64, M>,
+        pht: &SMatrix<f64, ERROR_DIM, M>,
+        s: SMatrix<f64, M, M>,
+    ) -> Result<(SMatrix<f64, ERROR_DIM, M>, f64), Correction> {
+        let chol = s.cholesky().ok_or(Correction::Unusable { dim: M })?;
+        let nis = mahalanobis_squared(r, chol.l_dirty());
+        if !nis.is_finite() {
+            return Err(Correction::Unusable { dim: M });
+        }
+        let threshold = self.gate_threshold(M);
+        if nis > threshold {
+            return Err(Correction::Rejected { nis, dim: M, threshold });
+        }
+        Ok((gain(pht, chol.l_dirty()), nis))
     }
 
     /// Injects the estimated error into the nominal state, `x = x (+) dx` (attitude
