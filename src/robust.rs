@@ -33,6 +33,10 @@ pub struct RobustArgs {
     /// Only write the report of an existing results directory
     #[arg(long)]
     report_only: bool,
+    /// Vehicle parameters (TOML) every controller is built for and the plant flies (before the
+    /// conditions' mismatch); default: the paper's vehicle (compiled in)
+    #[arg(long)]
+    vehicle: Option<PathBuf>,
 }
 
 pub fn robust(args: RobustArgs) -> Result<()> {
@@ -50,7 +54,12 @@ pub fn robust(args: RobustArgs) -> Result<()> {
     if args.jobs == Some(0) {
         bail!("`--jobs` = 0 is invalid: expected at least 1");
     }
-    let vehicle = Vehicle::paper();
+    let (vehicle_text, vehicle_name) = read_or_default(
+        &args.vehicle,
+        ("configs/vehicles/paper.toml", quad_dynamics::params::PAPER_VEHICLE_TOML),
+    )?;
+    let vehicle =
+        Vehicle::from_toml(&vehicle_text).with_context(|| format!("vehicle file {vehicle_name}"))?;
     let read = |n: &str| if n.ends_with(".toml") { std::fs::read_to_string(n).ok() } else { None };
     if args.report_only {
         let (cfg, _, _) =
@@ -61,6 +70,18 @@ pub fn robust(args: RobustArgs) -> Result<()> {
     let study = Study::new(cfg, &vehicle, &read).with_context(|| format!("study file {name}"))?;
     let jobs = args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let opts = RobustOptions { jobs, resume: args.resume, out: args.out.clone() };
+    // The vehicle is part of the study: a directory holds the flights of one vehicle.
+    let vehicle_file = args.out.join("vehicle.toml");
+    match std::fs::read_to_string(&vehicle_file) {
+        Ok(old) if old != vehicle_text => {
+            bail!(
+                "{} holds a study of another vehicle (vehicle.toml differs from {vehicle_name}); use another --out",
+                args.out.display()
+            )
+        }
+        Ok(_) => {}
+        Err(_) => write_bytes(&vehicle_file, vehicle_text.as_bytes())?,
+    }
     let bar = indicatif::ProgressBar::new(0);
     bar.set_style(
         indicatif::ProgressStyle::with_template("{msg:28} {bar:40} {pos}/{len} ({elapsed}, eta {eta})")
@@ -97,6 +118,7 @@ pub fn robust(args: RobustArgs) -> Result<()> {
         std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
     let meta = serde_json::json!({
         "study": name,
+        "vehicle": vehicle_name,
         "git_revision": git_revision(),
         "jobs": jobs,
         "flights_flown": flown,
