@@ -235,7 +235,10 @@ fn run_writes_tables_config_and_trajectories() {
 #[test]
 fn run_rejects_bad_configs_before_any_work() {
     let dir = scratch("run-bad");
-    let cases: [(&str, &str, &[&str]); 3] = [
+    let cases: [(&str, &str, &[&str]); 5] = [
+        // Inputs that used to abort (8 TB allocation) or run for days: refused before any work.
+        ("tick_hz = 200.0", "tick_hz = 1e12", &["tick_hz", "1e5"]),
+        ("substep_s = 0.001", "substep_s = 1e-12", &["substep_s", "1e9 plant substeps"]),
         ("optimizers = [\"adam\", \"glfgd\"]", "optimizers = [\"lbfgs\"]", &["lbfgs", "adam", "glfgd"]),
         ("epochs = 60", "epochs = 0", &["run.epochs", "at least 1"]),
         (

@@ -264,6 +264,8 @@ pub fn prepare(
         return bad("sweep_epochs", "0".into(), "at least 1");
     }
     let path = Path::new(&cfg.trajectory)?;
+    // The rates against the flight's real length, before any work.
+    SimOptions { duration_s: path.duration(), ..cfg.sim.options() }.validate()?;
     let dt = 1.0 / cfg.sim.tick_hz;
     let text = |name: &str| {
         bundled_controller(name).map(str::to_string).or_else(|| read(name)).ok_or_else(|| {

@@ -37,15 +37,24 @@ impl Default for SimOptions {
 /// Tolerance for comparing tick and breakpoint times, s.
 const TIME_EPS: f64 = 1e-9;
 
+/// The fastest controller rate a flight may ask for, Hz.
+pub const MAX_TICK_HZ: f64 = 1e5;
+/// The most ticks one flight may record (each a [`Sample`] of about 230 bytes: 2.3 GB).
+pub const MAX_TICKS: f64 = 1e7;
+/// The most plant substeps one flight may take (about 4 minutes of RK4 on one core).
+pub const MAX_SUBSTEPS: f64 = 1e9;
+
 impl SimOptions {
-    /// Checks every option, reporting every invalid one.
+    /// Checks every option, reporting every invalid one, before any work: the rates, and the size
+    /// of the flight against what a machine can do ([`MAX_TICK_HZ`], [`MAX_TICKS`] recorded
+    /// ticks, [`MAX_SUBSTEPS`] plant substeps).
     pub fn validate(&self) -> Result<(), DynamicsError> {
         let mut v = Validator::new();
         v.check(
-            self.tick_hz.is_finite() && self.tick_hz > 0.0,
+            self.tick_hz.is_finite() && self.tick_hz > 0.0 && self.tick_hz <= MAX_TICK_HZ,
             "tick_hz",
             self.tick_hz,
-            "a finite number > 0",
+            format!("a finite number in (0, {MAX_TICK_HZ:e}] Hz"),
         );
         v.check(
             self.substep_s.is_finite()
@@ -57,6 +66,30 @@ impl SimOptions {
         );
         v.positive("duration_s", self.duration_s);
         v.non_negative("latency_s", self.latency_s);
+        if self.duration_s.is_finite() && self.duration_s > 0.0 {
+            let ticks = self.duration_s * self.tick_hz;
+            v.check(
+                ticks.is_nan() || ticks <= MAX_TICKS,
+                "tick_hz",
+                self.tick_hz,
+                format!(
+                    "at most {MAX_TICKS:e} ticks per flight: <= {:e} Hz for {} s",
+                    MAX_TICKS / self.duration_s,
+                    self.duration_s
+                ),
+            );
+            let substeps = self.duration_s / self.substep_s;
+            v.check(
+                substeps.is_nan() || substeps <= MAX_SUBSTEPS,
+                "substep_s",
+                self.substep_s,
+                format!(
+                    "at most {MAX_SUBSTEPS:e} plant substeps per flight: >= {:e} s for {} s",
+                    self.duration_s / MAX_SUBSTEPS,
+                    self.duration_s
+                ),
+            );
+        }
         v.finish()
     }
 
@@ -359,6 +392,18 @@ mod tests {
         let r7 = traj.samples[7].state[idx::ROTOR];
         assert_eq!(r6, h, "no response before the latency");
         assert!(r7 > h, "responds after the latency");
+    }
+
+    #[test]
+    fn flights_beyond_the_machine_are_refused_before_any_work() {
+        let opts = |tick_hz, substep_s| SimOptions { tick_hz, substep_s, duration_s: 25.2, latency_s: 0.0 };
+        let err = opts(1e12, 1e-13).validate().unwrap_err().to_string();
+        assert!(err.contains("tick_hz") && err.contains("1e5"), "{err}");
+        let err = opts(200.0, 1e-12).validate().unwrap_err().to_string();
+        assert!(err.contains("substep_s") && err.contains("1e9 plant substeps"), "{err}");
+        let err = SimOptions { duration_s: 1e6, ..SimOptions::default() }.validate().unwrap_err().to_string();
+        assert!(err.contains("1e7 ticks"), "{err}");
+        assert!(SimOptions::default().validate().is_ok());
     }
 
     #[test]
