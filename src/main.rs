@@ -330,11 +330,14 @@ fn fly(args: FlyArgs) -> Result<()> {
         Some(file) => {
             let text =
                 std::fs::read_to_string(file).with_context(|| format!("reading {}", file.display()))?;
-            let (mlp, head, params) = pinn_core::weights::from_text::<f32>(&text, None)
-                .with_context(|| format!("weights file {}", file.display()))?;
-            let plan =
-                experiments::pinn::Plan::from_network(&mlp, &head, &params, &vehicle, &path, opts.tick_hz);
-            let controller = experiments::pinn::PinnController { plan, cascade };
+            let controller = experiments::pinn::PinnController::from_weights(
+                &text,
+                &vehicle,
+                &path,
+                opts.tick_hz,
+                cascade,
+            )
+            .with_context(|| format!("weights file {}", file.display()))?;
             experiments::flight::fly_controller_in(
                 &controller,
                 &vehicle,

@@ -141,7 +141,7 @@ fn write_report(study: &Study, dir: &std::path::Path) -> Result<()> {
     write_bytes(&out.join("robustness.md"), md.as_bytes())?;
     write_bytes(&out.join("robustness.csv"), rep.csv().as_bytes())?;
     write_bytes(&out.join("robustness.json"), serde_json::to_string_pretty(&rep)?.as_bytes())?;
-    for sw in report::sweeps(&cfg) {
+    for sw in report::sweeps(study) {
         let svg = rep.sweep_figure(&format!("sweep: {}", sw.name), sw.label, &sw.points)?;
         write_bytes(&out.join(format!("sweep_{}.svg", experiments::store::slug(&sw.name))), svg.as_bytes())?;
     }

@@ -7,7 +7,6 @@
 use nalgebra::{Matrix3, SMatrix, SVector, UnitQuaternion, Vector3};
 use quad_dynamics::StateVector;
 use quad_dynamics::sensors::{BaroFix, GnssFix, ImuSample, MagFix, Measurement, PoseFix};
-use quad_dynamics::state::QuadState;
 
 use crate::Estimator;
 use crate::chi2::chi_square_quantile;
@@ -16,7 +15,7 @@ use crate::covariance::{
     ProcessNoise, gain, joseph_update, mahalanobis_squared, propagate, select_columns, symmetrise,
 };
 use crate::error::EstimatorError;
-use crate::estimate::{Correction, Estimate, InitialBelief};
+use crate::estimate::{Correction, Estimate, InitialBelief, plant_state};
 use crate::nominal::{
     ERROR_DIM, ErrorMatrix, ErrorVector, ImuInput, Nominal, err, log_so3, mechanise_linearised,
     right_jacobian, skew,
@@ -87,15 +86,7 @@ impl EkfState {
     /// without building the covariance of the [`Estimate`] (what a controller reads every tick).
     pub fn state_vector(&self) -> StateVector {
         let n = &self.nominal;
-        QuadState {
-            position: n.position,
-            velocity: n.velocity,
-            euler: Estimate::euler_of(&n.attitude),
-            omega: self.omega(),
-            rotor_speeds: [0.0; 4],
-            rotor_accels: [0.0; 4],
-        }
-        .to_vector()
+        plant_state(n.position, n.velocity, Estimate::euler_of(&n.attitude), self.omega())
     }
 
     /// The normalised estimation error squared of a true state, `e^T P^-1 e` with

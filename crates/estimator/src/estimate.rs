@@ -84,15 +84,7 @@ impl Estimate {
     /// ([`Estimate::euler`]) and body rates ([`Estimate::omega`]); the rotor speeds and
     /// accelerations (indices 12..20), which the filter does not estimate, are zero.
     pub fn to_state_vector(&self) -> StateVector {
-        QuadState {
-            position: self.position,
-            velocity: self.velocity,
-            euler: self.euler,
-            omega: self.omega,
-            rotor_speeds: [0.0; 4],
-            rotor_accels: [0.0; 4],
-        }
-        .to_vector()
+        plant_state(self.position, self.velocity, self.euler, self.omega)
     }
 
     /// ZYX Euler angles of an attitude (as in [`Estimate::euler`]).
@@ -142,4 +134,15 @@ impl Correction {
             Correction::Unusable { .. } => None,
         }
     }
+}
+
+/// The plant's state vector of an estimate: position, velocity, ZYX Euler angles and body rates;
+/// the rotor entries, which the filter does not estimate, zero.
+pub(crate) fn plant_state(
+    position: Vector3<f64>,
+    velocity: Vector3<f64>,
+    euler: Vector3<f64>,
+    omega: Vector3<f64>,
+) -> StateVector {
+    QuadState { position, velocity, euler, omega, rotor_speeds: [0.0; 4], rotor_accels: [0.0; 4] }.to_vector()
 }

@@ -32,7 +32,7 @@ use quad_dynamics::{SimOptions, Vehicle};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::conditions::{Conditions, ConditionsConfig};
+use crate::conditions::ConditionsConfig;
 use crate::config::{ExperimentConfig, RunConfig, RunOptimizer, SimConfig};
 use crate::pinn::PinnOptions;
 use crate::replay::save_trajectory_csv;
@@ -396,7 +396,6 @@ pub struct Grid {
     prepared: Prepared,
     sim: SimOptions,
     activations: Vec<Activation>,
-    conditions: Conditions,
 }
 
 fn no_duplicates<T: PartialEq + std::fmt::Debug>(field: &str, v: &[T]) -> Result<(), GridError> {
@@ -464,9 +463,7 @@ impl Grid {
         let prepared = prepare(&cfg.experiment(), &vehicle, read)?;
         let sim = cfg.sim.options();
         sim.validate()?;
-        let conditions = Conditions::new(cfg.conditions.clone(), &sim, &vehicle)
-            .map_err(|e| GridError::Run(RunError::Conditions(e)))?;
-        Ok(Self { cfg, vehicle, prepared, sim, activations, conditions })
+        Ok(Self { cfg, vehicle, prepared, sim, activations })
     }
 
     /// The config.
@@ -503,7 +500,7 @@ impl Grid {
             path: &self.prepared.path,
             sim: &self.sim,
             pinn_cascade: &self.prepared.pinn_cascade,
-            conditions: &self.conditions,
+            conditions: &self.prepared.conditions,
         }
     }
 

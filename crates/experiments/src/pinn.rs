@@ -63,6 +63,12 @@ impl PinnOptions {
             ..Self::paper()
         }
     }
+
+    /// The tuned options with the network and collocation points of a `[run]` section (what
+    /// `quadpinn run` and the robustness study train).
+    pub fn of_run(r: &crate::config::RunConfig) -> Self {
+        Self { points: r.points, hidden: r.hidden.clone(), ..Self::tuned() }
+    }
 }
 
 /// The quadcopter model of a vehicle, as pinn-core takes it.
@@ -239,6 +245,21 @@ pub struct PinnController {
     pub plan: Plan,
     /// The feedback around it.
     pub cascade: Cascade,
+}
+
+impl PinnController {
+    /// The controller of a saved f32 network (a `pinn_core::weights` text) on `path` at
+    /// `tick_hz`, inside `cascade`: what a trained row flies again without training.
+    pub fn from_weights(
+        text: &str,
+        vehicle: &Vehicle,
+        path: &Path,
+        tick_hz: f64,
+        cascade: Cascade,
+    ) -> Result<Self, pinn_core::weights::WeightsError> {
+        let (mlp, head, params) = pinn_core::weights::from_text::<f32>(text, None)?;
+        Ok(Self { plan: Plan::from_network(&mlp, &head, &params, vehicle, path, tick_hz), cascade })
+    }
 }
 
 impl Controller for PinnController {

@@ -192,8 +192,19 @@ pub enum RunProgress {
     },
 }
 
-fn controller(vehicle: &Vehicle, name: &str, text: &str, dt: f64) -> Result<Cascade, RunError> {
-    Cascade::from_toml(text, vehicle, dt).map_err(|source| RunError::Controller { name: name.into(), source })
+/// The controller file `name` (bundled, or a path whose text `read` gives) for `vehicle` at the
+/// controller period `dt`.
+pub fn resolve_controller(
+    name: &str,
+    vehicle: &Vehicle,
+    dt: f64,
+    read: &dyn Fn(&str) -> Option<String>,
+) -> Result<Cascade, RunError> {
+    let text = bundled_controller(name).map(str::to_string).or_else(|| read(name)).ok_or_else(|| {
+        RunError::UnknownController { name: name.into(), known: BUNDLED_CONTROLLERS.map(|b| b.0).join(", ") }
+    })?;
+    Cascade::from_toml(&text, vehicle, dt)
+        .map_err(|source| RunError::Controller { name: name.into(), source })
 }
 
 /// The optimizer of a run at `lr`: Adam with PyTorch's defaults, SGD with the paper's momentum
@@ -228,6 +239,8 @@ pub struct Prepared {
     pub baselines: Vec<(String, Cascade)>,
     /// The cascade the PINN controller closes.
     pub pinn_cascade: Cascade,
+    /// The config's `[conditions]`, validated (the ideal world when absent).
+    pub conditions: Conditions,
 }
 
 /// Validates the `[run]` section and resolves the controllers before any work starts.
@@ -267,23 +280,13 @@ pub fn prepare(
     // The rates against the flight's real length, before any work.
     SimOptions { duration_s: path.duration(), ..cfg.sim.options() }.validate()?;
     let dt = 1.0 / cfg.sim.tick_hz;
-    let text = |name: &str| {
-        bundled_controller(name).map(str::to_string).or_else(|| read(name)).ok_or_else(|| {
-            RunError::UnknownController {
-                name: name.into(),
-                known: BUNDLED_CONTROLLERS.map(|b| b.0).join(", "),
-            }
-        })
-    };
     let mut baselines = Vec::new();
     for name in &r.controllers {
-        baselines.push((name.clone(), controller(vehicle, name, &text(name)?, dt)?));
+        baselines.push((name.clone(), resolve_controller(name, vehicle, dt, read)?));
     }
-    let pinn_cascade = controller(vehicle, &r.pinn_cascade, &text(&r.pinn_cascade)?, dt)?;
-    if !cfg.conditions.is_ideal() {
-        Conditions::new(cfg.conditions.clone(), &cfg.sim.options(), vehicle)?;
-    }
-    Ok(Prepared { path, baselines, pinn_cascade })
+    let pinn_cascade = resolve_controller(&r.pinn_cascade, vehicle, dt, read)?;
+    let conditions = Conditions::new(cfg.conditions.clone(), &cfg.sim.options(), vehicle)?;
+    Ok(Prepared { path, baselines, pinn_cascade, conditions })
 }
 
 /// How one PINN is trained.
@@ -391,9 +394,7 @@ impl Bench<'_> {
         let flight = match (cascade, &row.weights) {
             (Some(c), _) => fly_in(c, v, p, o, conditions, seed),
             (None, Some(w)) => {
-                let (mlp, head, params) = pinn_core::weights::from_text::<f32>(w, None)?;
-                let plan = Plan::from_network(&mlp, &head, &params, v, p, o.tick_hz);
-                let controller = PinnController { plan, cascade: self.pinn_cascade.clone() };
+                let controller = PinnController::from_weights(w, v, p, o.tick_hz, self.pinn_cascade.clone())?;
                 fly_controller_in(&controller, v, p, o, conditions, seed)
             }
             (None, None) => return Ok(RunRow { condition: conditions.config.label(), ..row.clone() }),
@@ -537,9 +538,8 @@ pub fn run(
     read: &dyn Fn(&str) -> Option<String>,
     progress: &mut dyn FnMut(RunProgress),
 ) -> Result<Vec<RunRow>, RunError> {
-    let Prepared { path, baselines, pinn_cascade } = prepare(cfg, vehicle, read)?;
-    let sim = cfg.sim.options();
-    sim.validate()?;
+    let Prepared { path, baselines, pinn_cascade, conditions } = prepare(cfg, vehicle, read)?;
+    let sim = cfg.sim.options(); // validated by `prepare`, with the trajectory's length
     let ideal_world = Conditions::default();
     let bench =
         Bench { vehicle, path: &path, sim: &sim, pinn_cascade: &pinn_cascade, conditions: &ideal_world };
@@ -549,12 +549,11 @@ pub fn run(
         progress(RunProgress::Phase(format!("flying {name}")));
         rows.push(bench.baseline(name, cascade)?);
     }
-    let popts = PinnOptions { points: r.points, hidden: r.hidden.clone(), ..PinnOptions::tuned() };
+    let popts = PinnOptions::of_run(r);
     for &kind in &r.optimizers {
         rows.push(bench.tuned_pinn(&popts, kind, r, progress)?);
     }
-    if !cfg.conditions.is_ideal() {
-        let conditions = Conditions::new(cfg.conditions.clone(), &sim, vehicle)?;
+    if !conditions.config.is_ideal() {
         progress(RunProgress::Phase(format!("flying every controller in `{}`", conditions.config.label())));
         let ideal_rows = rows.len();
         for i in 0..ideal_rows {

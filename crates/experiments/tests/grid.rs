@@ -1,7 +1,9 @@
 //! The ablation grid on a tiny config: thread count does not change a byte (timing aside), an
 //! interrupted grid resumes without recomputing, and a finished directory is never overwritten.
 
-use std::collections::BTreeMap;
+mod common;
+
+use common::contents;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
@@ -27,48 +29,11 @@ fn tiny() -> Grid {
 }
 
 fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("quadpinn-grid-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
+    common::scratch("grid", name)
 }
 
 fn opts(out: &Path, jobs: usize) -> AblateOptions {
     AblateOptions { jobs, shard: Shard::ALL, resume: false, out: out.to_path_buf() }
-}
-
-/// Every file of a results directory by relative path; JSON with its `timing` objects removed.
-fn contents(dir: &Path) -> BTreeMap<String, String> {
-    fn strip(v: &mut serde_json::Value) {
-        match v {
-            serde_json::Value::Object(m) => {
-                m.remove("timing");
-                m.values_mut().for_each(strip);
-            }
-            serde_json::Value::Array(a) => a.iter_mut().for_each(strip),
-            _ => {}
-        }
-    }
-    let mut out = BTreeMap::new();
-    let mut stack = vec![dir.to_path_buf()];
-    while let Some(d) = stack.pop() {
-        for e in std::fs::read_dir(&d).unwrap() {
-            let p = e.unwrap().path();
-            if p.is_dir() {
-                stack.push(p);
-                continue;
-            }
-            let text = std::fs::read_to_string(&p).unwrap();
-            let text = if p.extension().is_some_and(|x| x == "json") {
-                let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
-                strip(&mut v);
-                v.to_string()
-            } else {
-                text
-            };
-            out.insert(p.strip_prefix(dir).unwrap().display().to_string(), text);
-        }
-    }
-    out
 }
 
 #[test]

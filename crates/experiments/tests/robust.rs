@@ -2,7 +2,9 @@
 //! bytes, an interrupted study resumes, crashes are outcomes, bad conditions name their field, and
 //! the estimator, the wind and the mismatch really act on the flight.
 
-use std::collections::BTreeMap;
+mod common;
+
+use common::contents;
 use std::path::{Path, PathBuf};
 
 use experiments::conditions::{Conditions, ConditionsConfig, EstimatorKind};
@@ -69,49 +71,11 @@ fn tiny() -> Study {
 }
 
 fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("quadpinn-robust-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
+    common::scratch("robust", name)
 }
 
 fn opts(out: &Path, jobs: usize, resume: bool) -> RobustOptions {
     RobustOptions { jobs, resume, out: out.to_path_buf() }
-}
-
-/// Every file of a directory by relative path; JSON with `timing` objects removed (the PINN's
-/// training record keeps its wall times).
-fn contents(dir: &Path) -> BTreeMap<String, String> {
-    fn strip(v: &mut serde_json::Value) {
-        match v {
-            serde_json::Value::Object(m) => {
-                m.remove("timing");
-                m.values_mut().for_each(strip);
-            }
-            serde_json::Value::Array(a) => a.iter_mut().for_each(strip),
-            _ => {}
-        }
-    }
-    let mut out = BTreeMap::new();
-    let mut stack = vec![dir.to_path_buf()];
-    while let Some(d) = stack.pop() {
-        for e in std::fs::read_dir(&d).unwrap() {
-            let p = e.unwrap().path();
-            if p.is_dir() {
-                stack.push(p);
-                continue;
-            }
-            let text = std::fs::read_to_string(&p).unwrap();
-            let text = if p.extension().is_some_and(|x| x == "json") {
-                let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
-                strip(&mut v);
-                v.to_string()
-            } else {
-                text
-            };
-            out.insert(p.strip_prefix(dir).unwrap().display().to_string(), text);
-        }
-    }
-    out
 }
 
 #[test]
@@ -192,7 +156,7 @@ fn a_study_is_the_same_for_any_thread_count_and_resumes_after_a_kill() {
     assert!(ekf_pid.position_mae_m.ci95 > 0.0 && ekf_pid.estimate_position_rms_m.is_some());
     let md = rep.markdown();
     assert!(md.contains("| late | pid-reference | 2/2 |"), "{md}");
-    let sw = &report::sweeps(&cfg)[0];
+    let sw = &report::sweeps(&study)[0];
     let svg = rep.sweep_figure(&sw.name, sw.label, &sw.points).unwrap();
     assert!(svg.starts_with("<svg") && svg.contains("pid-reference"));
     for d in [a, b] {
@@ -296,7 +260,6 @@ fn the_realistic_world_of_the_star_config_is_valid() {
     assert_eq!(cfg.conditions.estimator, EstimatorKind::Ekf);
     assert!(!cfg.conditions.is_ideal());
     Conditions::new(cfg.conditions.clone(), &cfg.sim.options(), &Vehicle::paper()).unwrap();
-    RobustConfig::default_study();
     Study::new(RobustConfig::default_study(), &Vehicle::paper(), &|_| None).unwrap();
 }
 

@@ -163,11 +163,6 @@ impl Tick<'_> {
     pub fn derivative(&self) -> StateVector {
         self.plant.deriv(self.t, self.state, self.acting, self.wind)
     }
-
-    /// The rotor command acting on the plant just before this tick, rad/s.
-    pub fn acting_command(&self) -> &RotorCommand {
-        self.acting
-    }
 }
 
 /// As [`simulate`], with the controller given a [`Tick`] (the state derivative on demand, for

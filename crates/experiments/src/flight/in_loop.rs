@@ -66,7 +66,7 @@ impl InLoop {
             ekf: &self.ekf,
             sensor_state: self.sensors.start(seed),
             filter: self.ekf.init(&belief),
-            fixes: Vec::with_capacity(8),
+            fixes: Vec::with_capacity(self.sensors.max_fixes_per_call()),
             gravity,
             sums: [0.0; 3],
             max: [0.0; 2],

@@ -38,10 +38,10 @@ use crate::config::{ExperimentConfig, RunConfig, RunOptimizer, SimConfig};
 use crate::flight::{
     Crash, CrashLimits, CrashReason, EstimationErrors, Flight, Metrics, fly_controller_in, fly_in,
 };
-use crate::pinn::{PinnController, PinnOptions, Plan};
-use crate::run::{Bench, Prepared, RunError, RunRow, prepare};
+use crate::pinn::{PinnController, PinnOptions};
+use crate::run::{Bench, Prepared, RunError, RunRow, prepare, resolve_controller};
 use crate::store::{ReadError, json, json_files, read_json, slug, write_bytes};
-use crate::trajectory::{Path, TrajectoryConfig};
+use crate::trajectory::TrajectoryConfig;
 
 /// configs/robust.toml, compiled in: the default study.
 pub const ROBUST_TOML: &str = include_str!("../../../../configs/robust.toml");
@@ -299,7 +299,6 @@ pub struct FlightRecord {
 pub struct Study {
     config: RobustConfig,
     vehicle: Vehicle,
-    path: Path,
     sim: SimOptions,
     prepared: Prepared,
     pinn_cascades: Vec<(String, Cascade)>,
@@ -335,16 +334,16 @@ impl Study {
             return Err(invalid("study.crash.max_error_m", c.max_error_m, "a finite distance > 0"));
         }
         let prepared = prepare(&config.experiment(), vehicle, read)?;
-        let mut pinn_cascades = Vec::new();
         let names = if s.pinn_cascades.is_empty() {
             vec![config.run.pinn_cascade.clone()]
         } else {
             s.pinn_cascades.clone()
         };
+        let dt = 1.0 / config.sim.tick_hz;
+        let mut pinn_cascades = Vec::new();
         for name in names {
-            let mut exp = config.experiment();
-            exp.run.pinn_cascade = name.clone();
-            pinn_cascades.push((name, prepare(&exp, vehicle, read)?.pinn_cascade));
+            let cascade = resolve_controller(&name, vehicle, dt, read)?;
+            pinn_cascades.push((name, cascade));
         }
         let sim = config.sim.options();
         sim.validate()?;
@@ -423,11 +422,9 @@ impl Study {
                 format!("at most {MAX_FLIGHTS} flights"),
             ));
         }
-        let path = prepared.path.clone();
         Ok(Self {
             config,
             vehicle: vehicle.clone(),
-            path,
             sim,
             prepared,
             pinn_cascades,
@@ -486,7 +483,7 @@ impl Study {
     fn bench(&self) -> Bench<'_> {
         Bench {
             vehicle: &self.vehicle,
-            path: &self.path,
+            path: &self.prepared.path,
             sim: &self.sim,
             pinn_cascade: &self.prepared.pinn_cascade,
             conditions: &self.ideal,
@@ -497,8 +494,7 @@ impl Study {
     /// weights when it trained).
     pub fn train_pinn(&self, kind: RunOptimizer) -> Result<RunRow, StudyError> {
         let r = &self.config.run;
-        let popts = PinnOptions { points: r.points, hidden: r.hidden.clone(), ..PinnOptions::tuned() };
-        Ok(self.bench().tuned_pinn(&popts, kind, r, &mut |_| {})?)
+        Ok(self.bench().tuned_pinn(&PinnOptions::of_run(r), kind, r, &mut |_| {})?)
     }
 
     /// The PINN controllers of a weights file `file` (read as `text`), one per cascade.
@@ -508,9 +504,11 @@ impl Study {
         text: &str,
         file: &FsPath,
     ) -> Result<Vec<(ControllerId, PinnController)>, StudyError> {
-        let (mlp, head, params) = pinn_core::weights::from_text::<f32>(text, None)
-            .map_err(|e| StudyError::Corrupt { file: file.to_path_buf(), message: e.to_string() })?;
-        let plan = Plan::from_network(&mlp, &head, &params, &self.vehicle, &self.path, self.sim.tick_hz);
+        let tick_hz = self.sim.tick_hz;
+        let cascade = self.prepared.pinn_cascade.clone();
+        let plan = PinnController::from_weights(text, &self.vehicle, &self.prepared.path, tick_hz, cascade)
+            .map_err(|e| StudyError::Corrupt { file: file.to_path_buf(), message: e.to_string() })?
+            .plan;
         Ok(self
             .pinn_cascades
             .iter()
@@ -530,7 +528,7 @@ impl Study {
     ) -> Result<Option<FlightRecord>, StudyError> {
         let cond = &self.conditions[unit.condition];
         let seed = self.config.study.base_seed + unit.seed_index as u64;
-        let (v, p, o) = (&self.vehicle, &self.path, &self.sim);
+        let (v, p, o) = (&self.vehicle, &self.prepared.path, &self.sim);
         let flight = match &unit.controller {
             ControllerId::Baseline(name) => {
                 let cascade: &Cascade =

@@ -9,7 +9,7 @@
 use plotters::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::{ControllerId, FlightOutcome, FlightRecord, PinnRecord, RobustConfig};
+use super::{ControllerId, FlightOutcome, FlightRecord, PinnRecord, Study};
 use crate::figures::FigureError;
 
 /// The mean of a sample and the half-width of its 95 % confidence interval.
@@ -390,14 +390,22 @@ pub struct SweepPoints {
     pub points: Vec<(String, f64)>,
 }
 
-/// The sweeps of a study file.
-pub fn sweeps(cfg: &RobustConfig) -> Vec<SweepPoints> {
-    cfg.sweep
+/// The sweeps of a study, each with the conditions that stand for its points.
+pub fn sweeps(study: &Study) -> Vec<SweepPoints> {
+    study
+        .config()
+        .sweep
         .iter()
         .map(|s| SweepPoints {
             name: s.name.clone(),
             label: s.parameter.label(),
-            points: s.values.iter().map(|v| (format!("{}={v}", s.name), *v)).collect(),
+            points: study
+                .conditions()
+                .iter()
+                .filter_map(|c| {
+                    c.sweep.as_ref().filter(|(n, _)| *n == s.name).map(|(_, v)| (c.name.clone(), *v))
+                })
+                .collect(),
         })
         .collect()
 }
