@@ -24,6 +24,8 @@ use quad_dynamics::sensors::{Sensors, SensorsConfig};
 use quad_dynamics::{MotorModel, SimOptions, Vehicle, Wind, WindConfig};
 use serde::{Deserialize, Serialize};
 
+use crate::flight::CrashLimits;
+
 /// What the controller flies on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -143,6 +145,9 @@ pub struct Conditions {
     pub config: ConditionsConfig,
     /// `None`: the controller reads the true state.
     pub in_loop: Option<InLoop>,
+    /// What counts as a crash of a flight in these conditions (the defaults unless a study sets
+    /// its own).
+    pub crash: CrashLimits,
 }
 
 impl MismatchConfig {
@@ -266,13 +271,13 @@ impl Conditions {
                 Some(InLoop { sensors, ekf: Ekf::new(ekf_cfg)? })
             }
         };
-        Ok(Self { config, in_loop })
+        Ok(Self { config, in_loop, crash: CrashLimits::default() })
     }
 
     /// The ideal world with the old-style perturbation: extra latency and slower motors.
     pub fn perturbed(latency_s: f64, motor_slowdown: f64) -> Self {
         let mismatch = MismatchConfig { latency_s, motor_time_factor: motor_slowdown, ..Default::default() };
-        Self { config: ConditionsConfig { mismatch, ..Default::default() }, in_loop: None }
+        Self { config: ConditionsConfig { mismatch, ..Default::default() }, ..Self::default() }
     }
 
     /// The wind of a flight of `duration_s` with `seed`.

@@ -123,8 +123,8 @@ pub struct Flight {
     pub clipped_ticks: usize,
     /// The metrics of the errors and the rotors' use.
     pub metrics: Metrics,
-    /// The first violation of [`CrashLimits::default`], if any (the flight is still flown to the
-    /// end; its metrics then mean little).
+    /// The first violation of the conditions' crash limits, if any (the flight is still flown to
+    /// the end; its metrics then mean little).
     pub crash: Option<Crash>,
     /// How far the estimate the controller flew on was from the truth (`None`: it read the truth).
     pub estimation: Option<EstimationErrors>,
@@ -276,7 +276,7 @@ fn fly_loop<S: FnMut(f64, &StateVector) -> CascadeCommand>(
     let dt = 1.0 / opts.tick_hz;
     let mut metrics = Metrics::from_errors(&errors, dt);
     metrics.rotors = RotorUse::of(&record.samples, plant.vehicle(), dt, clipped_ticks);
-    let crash = CrashLimits::default().first_crash(&record, &errors);
+    let crash = conditions.crash.first_crash(&record, &errors);
     let estimation = estimator.map(|e| e.errors());
     Ok(Flight { record, desired, errors, clipped_ticks, metrics, crash, estimation })
 }

@@ -35,9 +35,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::conditions::{Conditions, ConditionsConfig, ConditionsError};
 use crate::config::{ExperimentConfig, RunConfig, RunOptimizer, SimConfig};
-use crate::flight::{
-    Crash, CrashLimits, CrashReason, EstimationErrors, Flight, Metrics, fly_controller_in, fly_in,
-};
+use crate::flight::{Crash, CrashLimits, CrashReason, EstimationErrors, Metrics, fly_controller_in, fly_in};
 use crate::pinn::{PinnController, PinnOptions};
 use crate::run::{Bench, Prepared, RunError, RunRow, prepare, resolve_controller};
 use crate::store::{ReadError, json, json_files, read_json, slug, write_bytes};
@@ -353,8 +351,9 @@ impl Study {
                 return Err(invalid("condition.name", &name, "a name used once"));
             }
             let cfg = ConditionsConfig { name: name.clone(), ..cfg };
-            let conditions_ = Conditions::new(cfg, &sim, vehicle)
+            let mut conditions_ = Conditions::new(cfg, &sim, vehicle)
                 .map_err(|source| StudyError::Condition { name: name.clone(), source })?;
+            conditions_.crash = s.crash;
             conditions.push(StudyCondition { name, sweep, conditions: conditions_ });
             Ok(())
         };
@@ -553,7 +552,7 @@ impl Study {
         };
         Ok(Some(match flight {
             Ok(f) => {
-                let crash = self.crash_of(&f);
+                let crash = f.crash;
                 let outcome = if crash.is_some() { FlightOutcome::Crashed } else { FlightOutcome::Ok };
                 rec(outcome, crash, Some(f.metrics), f.estimation)
             }
@@ -562,10 +561,6 @@ impl Study {
             }
             Err(e) => return Err(e.into()),
         }))
-    }
-
-    fn crash_of(&self, f: &Flight) -> Option<Crash> {
-        self.config.study.crash.first_crash(&f.record, &f.errors)
     }
 }
 
