@@ -120,7 +120,7 @@ struct RunArgs {
 
 #[derive(Clone, Copy, ValueEnum)]
 enum KnobSet {
-    /// Every gain of the cascade
+    /// Every gain of the cascade (of an SE(3) file: its gains; of an LQR file: its weights)
     Gains,
     /// Every gain and the fractional orders of the velocity and rate loops (FOPID files)
     GainsAndOrders,
@@ -319,15 +319,18 @@ fn fly(args: FlyArgs) -> Result<()> {
     let (ctl_text, ctl_name) = read_or_default(&args.controller, default_controller)?;
     let opts = cfg.sim.options();
     opts.validate().with_context(|| format!("experiment config {cfg_name}, [sim]"))?;
-    let cascade = control_pid::Cascade::from_toml(&ctl_text, &vehicle, 1.0 / opts.tick_hz)
+    let controller = control_pid::AnyController::from_toml(&ctl_text, &vehicle, 1.0 / opts.tick_hz)
         .with_context(|| format!("controller file {ctl_name}"))?;
     let conditions = fly_conditions(&args, &cfg, &opts, &vehicle)
         .with_context(|| format!("the flight's conditions (options and {cfg_name} [conditions])"))?;
     let start = Instant::now();
-    let name = cascade.raw().name.clone();
+    let name = controller.raw().name().to_string();
     let flight = match &args.pinn_weights {
-        None => experiments::flight::fly_in(&cascade, &vehicle, &path, &opts, &conditions, args.seed),
+        None => experiments::flight::fly_in(&controller, &vehicle, &path, &opts, &conditions, args.seed),
         Some(file) => {
+            let Some(cascade) = controller.as_cascade().cloned() else {
+                bail!("controller file {ctl_name}: the PINN controller closes a cascade (a PID, FOPID or PID+FF file)");
+            };
             let text =
                 std::fs::read_to_string(file).with_context(|| format!("reading {}", file.display()))?;
             let controller = experiments::pinn::PinnController::from_weights(
@@ -578,9 +581,10 @@ pub(crate) fn git_revision() -> String {
 }
 
 fn tune(args: TuneArgs) -> Result<()> {
+    use control_pid::RawController;
     use experiments::config::{ExperimentConfig, STAR_TOML};
     use experiments::trajectory::Path;
-    use experiments::tune::{filter_knobs, gain_knobs, order_knobs, tune_in};
+    use experiments::tune::{filter_knobs, gain_knobs, lqr_knobs, order_knobs, se3_knobs, tune_in};
     if args.max_evals == 0 {
         bail!("`--max-evals` = 0 is invalid: expected at least 1");
     }
@@ -592,17 +596,30 @@ fn tune(args: TuneArgs) -> Result<()> {
     let opts = cfg.sim.options();
     let text =
         std::fs::read_to_string(&args.from).with_context(|| format!("reading {}", args.from.display()))?;
-    let start = control_pid::RawCascade::from_toml(&text)
+    let start = RawController::from_toml(&text)
         .with_context(|| format!("controller file {}", args.from.display()))?;
-    control_pid::Cascade::new(start.clone(), &vehicle, 1.0 / opts.tick_hz)
+    control_pid::AnyController::new(start.clone(), &vehicle, 1.0 / opts.tick_hz)
         .with_context(|| format!("controller file {}", args.from.display()))?;
-    let knobs = match args.knobs {
+    let cascade_knobs = match args.knobs {
         KnobSet::Gains => gain_knobs(),
         KnobSet::Orders => order_knobs(),
         KnobSet::GainsAndOrders => gain_knobs().into_iter().chain(order_knobs()).collect(),
         KnobSet::GainsAndFilters => gain_knobs().into_iter().chain(filter_knobs()).collect(),
         KnobSet::All => gain_knobs().into_iter().chain(filter_knobs()).chain(order_knobs()).collect(),
     };
+    let knob_name = match args.knobs {
+        KnobSet::Gains => "gains",
+        KnobSet::Orders => "orders",
+        KnobSet::GainsAndOrders => "gains-and-orders",
+        KnobSet::GainsAndFilters => "gains-and-filters",
+        KnobSet::All => "all",
+    };
+    if !matches!(start, RawController::Cascade(_)) && !matches!(args.knobs, KnobSet::Gains) {
+        bail!(
+            "`--knobs {knob_name}`: a `{:?}` controller file has no loops, filters or orders; use `--knobs gains` (its gains or weights)",
+            start.kind()
+        );
+    }
     let realistic = if args.realistic {
         if cfg.conditions.is_ideal() {
             bail!("`--realistic`: the experiment config {cfg_name} has no non-ideal [conditions] section");
@@ -623,24 +640,33 @@ fn tune(args: TuneArgs) -> Result<()> {
     );
     let revision = git_revision(); // before anything is written
     let t0 = Instant::now();
-    let result =
-        tune_in(&start, &knobs, &vehicle, &path, &opts, realistic.as_ref(), args.max_evals, |n, v, c| {
-            bar.set_position(n as u64);
-            bar.set_message(format!("{c:.4e} (margin violation and realistic clipping {v} ticks)"));
-        })?;
+    let mut progress = |n: usize, v: usize, c: f64| {
+        bar.set_position(n as u64);
+        bar.set_message(format!("{c:.4e} (margin violation and realistic clipping {v} ticks)"));
+    };
+    let (world, evals) = (realistic.as_ref(), args.max_evals);
+    let result = match &start {
+        RawController::Cascade(r) => {
+            tune_in(r, &cascade_knobs, &vehicle, &path, &opts, world, evals, &mut progress)?
+                .map(RawController::Cascade)
+        }
+        RawController::Se3(r) => {
+            tune_in(r, &se3_knobs(), &vehicle, &path, &opts, world, evals, &mut progress)?
+                .map(RawController::Se3)
+        }
+        RawController::Lqr(r) => {
+            tune_in(r, &lqr_knobs(), &vehicle, &path, &opts, world, evals, &mut progress)?
+                .map(RawController::Lqr)
+        }
+    };
     bar.finish_and_clear();
     let mut best = result.best.clone();
-    best.name = args.name.clone().unwrap_or_else(|| format!("{}-tuned", start.name));
-    best.provenance = format!(
+    let (name, provenance) = best.label_mut();
+    *name = args.name.clone().unwrap_or_else(|| format!("{}-tuned", start.name()));
+    *provenance = format!(
         "tuned by `quadpinn tune --from {} --knobs {} --max-evals {}{}` on {} (git {}): cost {:.4e} -> {:.4e} in {} evaluations; every kept candidate flew cleanly with 2 ms extra latency and 1.5x slower motors; clipped ticks at 3 ms and 1.5x: {}{}",
         args.from.display(),
-        match args.knobs {
-            KnobSet::Gains => "gains",
-            KnobSet::Orders => "orders",
-            KnobSet::GainsAndOrders => "gains-and-orders",
-            KnobSet::GainsAndFilters => "gains-and-filters",
-            KnobSet::All => "all",
-        },
+        knob_name,
         args.max_evals,
         if args.realistic { " --realistic" } else { "" },
         cfg_name,
@@ -659,8 +685,7 @@ fn tune(args: TuneArgs) -> Result<()> {
             String::new()
         }
     );
-    let text = toml::to_string(&best).context("serializing the tuned controller")?;
-    write_bytes(&args.out, text.as_bytes())?;
+    write_bytes(&args.out, best.to_toml().as_bytes())?;
     let m = &result.evaluation.nominal.metrics.axes;
     eprintln!(
         "cost {:.4e} -> {:.4e} in {} evaluations ({:.1} s); MAE x {:.3e} y {:.3e} z {:.3e} m, roll {:.3e} pitch {:.3e} yaw {:.3e} rad; wrote {}",

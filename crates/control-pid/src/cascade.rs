@@ -25,7 +25,7 @@ use quad_dynamics::state::{StateVector, block, idx};
 use quad_dynamics::{Mixer, Vehicle};
 use serde::{Deserialize, Serialize};
 
-use crate::controller::{Controller, LoopController, LoopState, Setpoint};
+use crate::controller::{Controller, ControllerKind, LoopController, LoopState, Setpoint};
 use crate::error::{Checks, ControlError};
 use crate::flatness::{FlatModel, FlatOutput, attitude_from_thrust, flat_state, thrust_vector};
 use crate::fopid::{FoPid, FoPidConfig};
@@ -98,6 +98,9 @@ pub struct RawLimits {
 #[serde(deny_unknown_fields)]
 #[allow(missing_docs)]
 pub struct RawCascade {
+    /// The file's kind (`"cascade"`, the default when absent).
+    #[serde(default, skip_serializing_if = "ControllerKind::is_cascade")]
+    pub controller: ControllerKind,
     #[serde(default)]
     pub name: String,
     /// Where the numbers came from (the reference simulator, a tuning run and its command).

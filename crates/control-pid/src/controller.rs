@@ -35,6 +35,26 @@ pub trait Controller: Clone + Send {
     }
 }
 
+/// Which controller a controller file describes: its top-level `controller` key.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ControllerKind {
+    /// The PID / FOPID / PID+FF cascade ([`crate::Cascade`]); files without the key are cascades.
+    #[default]
+    Cascade,
+    /// The geometric tracking controller on SE(3) ([`crate::Geometric`]).
+    Se3,
+    /// The LQR about hover ([`crate::Lqr`]).
+    Lqr,
+}
+
+impl ControllerKind {
+    /// Whether this is the default kind (kept out of written cascade files).
+    pub fn is_cascade(&self) -> bool {
+        *self == Self::Cascade
+    }
+}
+
 /// The reference of a scalar loop: the setpoint and a feedforward added to the output.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Setpoint {

@@ -12,6 +12,12 @@
 //!   a derivative of order `1 - lambda`, so `lambda = mu = 1` is exactly [`Pid`].
 //! - [`Cascade`]: position P -> velocity PID -> attitude -> attitude P -> rate PID -> mixer, any
 //!   loop PID or FoPid, flatness feedforward optional ([`flatness`]).
+//! - [`Geometric`]: the geometric tracking controller on SE(3) (Lee, Leok and McClamroch 2010) with
+//!   the flatness feedforward of the reference ([`se3`]).
+//! - [`Lqr`]: an LQR (optionally LQI) about hover, its gain from the continuous algebraic Riccati
+//!   equation ([`riccati`]) of the hover model.
+//! - [`AnyController`]: any of the three from a controller file (its `controller` key), and
+//!   [`mix_prioritised`]: rotor allocation that gives up yaw, then thrust, before roll and pitch.
 //!
 //! ```
 //! use control_pid::{Controller, Pid, PidConfig, Setpoint};
@@ -27,16 +33,25 @@
 //! # Ok::<(), control_pid::ControlError>(())
 //! ```
 
+pub mod any;
 pub mod cascade;
 pub mod controller;
 pub mod error;
 pub mod flatness;
 pub mod fopid;
+pub mod lqr;
 pub mod pid;
+pub mod riccati;
+pub mod saturation;
+pub mod se3;
 
+pub use any::{AnyController, AnyControllerState, RawController};
 pub use cascade::{Cascade, CascadeCommand, CascadeState, Feedforward, LoopKind, RawCascade};
-pub use controller::{Controller, LoopController, LoopState, Setpoint};
+pub use controller::{Controller, ControllerKind, LoopController, LoopState, Setpoint};
 pub use error::{ControlError, FieldError};
 pub use flatness::{FlatModel, FlatOutput, FlatState, flat_state};
 pub use fopid::{FoPid, FoPidConfig, FoPidState};
+pub use lqr::{Lqr, LqrState, RawLqr};
 pub use pid::{AntiWindup, Pid, PidConfig, PidState};
+pub use saturation::{Allocation, mix_prioritised};
+pub use se3::{Geometric, RawGeometric, Se3State};

@@ -554,9 +554,9 @@ impl Grid {
         let r = &self.cfg.run;
         let (cell, seed) = match unit {
             Unit::Baseline(name) => {
-                let cascade =
+                let controller =
                     &self.prepared.baselines.iter().find(|b| &b.0 == name).expect("a known baseline").1;
-                return Ok(self.bench().baseline(name, cascade)?);
+                return Ok(self.bench().baseline(name, controller)?);
             }
             Unit::Pinn { cell, seed } => (cell, *seed),
         };

@@ -6,7 +6,7 @@
 
 use std::time::Instant;
 
-use control_pid::{Cascade, ControlError};
+use control_pid::{AnyController, Cascade, ControlError, ControllerKind};
 use fracgrad::{Adam, AdamConfig, AnyOptimizer, FracConfig, FracGd, FracKind, Sgd, SgdConfig};
 use pinn_core::{Schedule, Sweep, TrainConfig, TrainStop, log_grid, stability_sweep, train};
 use quad_dynamics::{SimOptions, Trajectory, Vehicle};
@@ -19,7 +19,7 @@ use crate::pinn::{PinnController, PinnOptions, Plan, PlanErrors, build, plan_err
 use crate::trajectory::{Path, TrajectoryError};
 
 /// The controller files bundled with the program, by name.
-pub const BUNDLED_CONTROLLERS: [(&str, &str); 8] = [
+pub const BUNDLED_CONTROLLERS: [(&str, &str); 10] = [
     ("pid-reference", include_str!("../../../configs/controllers/pid-reference.toml")),
     ("pid-tuned", include_str!("../../../configs/controllers/pid-tuned.toml")),
     ("fopid-start", include_str!("../../../configs/controllers/fopid-start.toml")),
@@ -28,6 +28,8 @@ pub const BUNDLED_CONTROLLERS: [(&str, &str); 8] = [
     ("pidff-tuned", include_str!("../../../configs/controllers/pidff-tuned.toml")),
     ("pid-realistic", include_str!("../../../configs/controllers/pid-realistic.toml")),
     ("pidff-realistic", include_str!("../../../configs/controllers/pidff-realistic.toml")),
+    ("se3-start", include_str!("../../../configs/controllers/se3-start.toml")),
+    ("lqr-start", include_str!("../../../configs/controllers/lqr-start.toml")),
 ];
 
 /// Errors before or during a run.
@@ -48,6 +50,16 @@ pub enum RunError {
         name: String,
         /// Why.
         source: ControlError,
+    },
+    /// The PINN controller's cascade file is of another kind.
+    #[error(
+        "controller `{name}` is a `{kind:?}` controller: the PINN controller closes a cascade (a PID, FOPID or PID+FF file)"
+    )]
+    NotACascade {
+        /// Its name.
+        name: String,
+        /// Its kind.
+        kind: ControllerKind,
     },
     /// The trajectory is invalid.
     #[error(transparent)]
@@ -199,12 +211,25 @@ pub fn resolve_controller(
     vehicle: &Vehicle,
     dt: f64,
     read: &dyn Fn(&str) -> Option<String>,
-) -> Result<Cascade, RunError> {
+) -> Result<AnyController, RunError> {
     let text = bundled_controller(name).map(str::to_string).or_else(|| read(name)).ok_or_else(|| {
         RunError::UnknownController { name: name.into(), known: BUNDLED_CONTROLLERS.map(|b| b.0).join(", ") }
     })?;
-    Cascade::from_toml(&text, vehicle, dt)
+    AnyController::from_toml(&text, vehicle, dt)
         .map_err(|source| RunError::Controller { name: name.into(), source })
+}
+
+/// As [`resolve_controller`], for the cascade a PINN controller closes (another kind is refused).
+pub fn resolve_cascade(
+    name: &str,
+    vehicle: &Vehicle,
+    dt: f64,
+    read: &dyn Fn(&str) -> Option<String>,
+) -> Result<Cascade, RunError> {
+    match resolve_controller(name, vehicle, dt, read)? {
+        AnyController::Cascade(c) => Ok(c),
+        other => Err(RunError::NotACascade { name: name.into(), kind: other.kind() }),
+    }
 }
 
 /// The optimizer of a run at `lr`: Adam with PyTorch's defaults, SGD with the paper's momentum
@@ -236,7 +261,7 @@ pub struct Prepared {
     /// The reference trajectory.
     pub path: Path,
     /// Baselines by name.
-    pub baselines: Vec<(String, Cascade)>,
+    pub baselines: Vec<(String, AnyController)>,
     /// The cascade the PINN controller closes.
     pub pinn_cascade: Cascade,
     /// The config's `[conditions]`, validated (the ideal world when absent).
@@ -284,7 +309,7 @@ pub fn prepare(
     for name in &r.controllers {
         baselines.push((name.clone(), resolve_controller(name, vehicle, dt, read)?));
     }
-    let pinn_cascade = resolve_controller(&r.pinn_cascade, vehicle, dt, read)?;
+    let pinn_cascade = resolve_cascade(&r.pinn_cascade, vehicle, dt, read)?;
     let conditions = Conditions::new(cfg.conditions.clone(), &cfg.sim.options(), vehicle)?;
     Ok(Prepared { path, baselines, pinn_cascade, conditions })
 }
@@ -357,12 +382,12 @@ pub struct Bench<'a> {
 }
 
 impl Bench<'_> {
-    /// Flies a baseline cascade; the model name says PID, FOPID or PID+FF.
-    pub fn baseline(&self, name: &str, cascade: &Cascade) -> Result<RunRow, RunError> {
+    /// Flies a baseline controller; the model name says PID, FOPID, PID+FF, SE(3) or LQR.
+    pub fn baseline(&self, name: &str, controller: &AnyController) -> Result<RunRow, RunError> {
         let t0 = Instant::now();
-        let f = fly_in(cascade, self.vehicle, self.path, self.sim, self.conditions, 0)?;
+        let f = fly_in(controller, self.vehicle, self.path, self.sim, self.conditions, 0)?;
         Ok(RunRow {
-            model: format!("{} ({name})", baseline_kind(name, cascade)),
+            model: format!("{} ({name})", baseline_kind(name, controller)),
             condition: self.conditions.config.label(),
             outcome: Outcome::Ok,
             status: "ok".into(),
@@ -380,18 +405,18 @@ impl Bench<'_> {
     }
 
     /// `row` (an ideal-world row that flew) flown again under `conditions` with `seed`: a baseline
-    /// by its cascade, a PINN by its trained network (never retrained). A failed flight is a row
+    /// by its controller, a PINN by its trained network (never retrained). A failed flight is a row
     /// with its outcome.
     pub fn again_in(
         &self,
         row: &RunRow,
-        cascade: Option<&Cascade>,
+        controller: Option<&AnyController>,
         conditions: &Conditions,
         seed: u64,
     ) -> Result<RunRow, RunError> {
         let t0 = Instant::now();
         let (v, p, o) = (self.vehicle, self.path, self.sim);
-        let flight = match (cascade, &row.weights) {
+        let flight = match (controller, &row.weights) {
             (Some(c), _) => fly_in(c, v, p, o, conditions, seed),
             (None, Some(w)) => {
                 let controller = PinnController::from_weights(w, v, p, o.tick_hz, self.pinn_cascade.clone())?;
@@ -506,9 +531,14 @@ impl Bench<'_> {
     }
 }
 
-/// `PID+FF` for a cascade with feedforward, `FOPID` for a file named fopid*, else `PID`.
-fn baseline_kind(name: &str, cascade: &Cascade) -> &'static str {
-    if cascade.feedforward() {
+/// `SE(3)` and `LQR` by kind; for a cascade `PID+FF` with feedforward, `FOPID` for a file named
+/// fopid*, else `PID`.
+fn baseline_kind(name: &str, controller: &AnyController) -> &'static str {
+    if controller.kind() == ControllerKind::Se3 {
+        "SE(3)"
+    } else if controller.kind() == ControllerKind::Lqr {
+        "LQR"
+    } else if controller.feedforward() {
         "PID+FF"
     } else if name.contains("fopid") {
         "FOPID"
@@ -545,9 +575,9 @@ pub fn run(
         Bench { vehicle, path: &path, sim: &sim, pinn_cascade: &pinn_cascade, conditions: &ideal_world };
     let r = &cfg.run;
     let mut rows = Vec::new();
-    for (name, cascade) in &baselines {
+    for (name, controller) in &baselines {
         progress(RunProgress::Phase(format!("flying {name}")));
-        rows.push(bench.baseline(name, cascade)?);
+        rows.push(bench.baseline(name, controller)?);
     }
     let popts = PinnOptions::of_run(r);
     for &kind in &r.optimizers {
@@ -557,8 +587,8 @@ pub fn run(
         progress(RunProgress::Phase(format!("flying every controller in `{}`", conditions.config.label())));
         let ideal_rows = rows.len();
         for i in 0..ideal_rows {
-            let cascade = baselines.get(i).map(|b| &b.1);
-            let again = bench.again_in(&rows[i], cascade, &conditions, r.seed)?;
+            let controller = baselines.get(i).map(|b| &b.1);
+            let again = bench.again_in(&rows[i], controller, &conditions, r.seed)?;
             rows.push(again);
         }
     }

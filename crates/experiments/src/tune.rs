@@ -25,7 +25,7 @@
 //! halved); stop after `max_evals` evaluations or when the steps are small. Deterministic: the same
 //! start gives the same result.
 
-use control_pid::{Cascade, RawCascade};
+use control_pid::{AnyController, RawCascade, RawController, RawGeometric, RawLqr};
 use quad_dynamics::{SimOptions, Vehicle};
 
 use crate::conditions::Conditions;
@@ -41,33 +41,58 @@ pub enum KnobKind {
     Order,
 }
 
-/// One tunable quantity of a controller file (several entries moved together, such as x and y).
-#[derive(Clone, Copy)]
-pub struct Knob {
+/// A controller file the search can move: any kind, built into a controller to fly.
+pub trait Tunable: Clone {
+    /// The controller of this file for `vehicle` at tick period `dt_s` (`None`: invalid).
+    fn build(&self, vehicle: &Vehicle, dt_s: f64) -> Option<AnyController>;
+}
+
+macro_rules! tunable {
+    ($($raw:ident => $variant:ident),+) => {$(
+        impl Tunable for $raw {
+            fn build(&self, vehicle: &Vehicle, dt_s: f64) -> Option<AnyController> {
+                AnyController::new(RawController::$variant(self.clone()), vehicle, dt_s).ok()
+            }
+        }
+    )+};
+}
+tunable!(RawCascade => Cascade, RawGeometric => Se3, RawLqr => Lqr);
+
+/// One tunable quantity of a controller file of type `R` (several entries moved together, such as
+/// x and y).
+pub struct Knob<R> {
     /// Name, as in the file (`velocity.kp[x,y]`).
     pub name: &'static str,
     /// Kind.
     pub kind: KnobKind,
     /// Value tried when the current value is zero.
     pub seed: f64,
-    get: fn(&RawCascade) -> f64,
-    set: fn(&mut RawCascade, f64),
+    get: fn(&R) -> f64,
+    set: fn(&mut R, f64),
 }
 
-impl std::fmt::Debug for Knob {
+impl<R> Clone for Knob<R> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+
+impl<R> Copy for Knob<R> {}
+
+impl<R> std::fmt::Debug for Knob<R> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(f, "Knob({})", self.name)
     }
 }
 
 macro_rules! knob {
-    ($name:expr, $kind:expr, $seed:expr, |$c:ident| $field:expr, [$($i:expr),+]) => {
+    ($raw:ty, $name:expr, $kind:expr, $seed:expr, |$c:ident| $field:expr, [$($i:expr),+]) => {
         Knob {
             name: $name,
             kind: $kind,
             seed: $seed,
-            get: |$c: &RawCascade| { let v: [f64; 3] = $field; v[[$($i),+][0]] },
-            set: |$c: &mut RawCascade, x: f64| { let mut v: [f64; 3] = $field; $( v[$i] = x; )+ $field = v; },
+            get: |$c: &$raw| { let v: [f64; 3] = $field; v[[$($i),+][0]] },
+            set: |$c: &mut $raw, x: f64| { let mut v: [f64; 3] = $field; $( v[$i] = x; )+ $field = v; },
         }
     };
 }
@@ -77,29 +102,29 @@ fn order_get(o: &Option<[f64; 3]>) -> f64 {
 }
 
 /// The gains of the cascade (x and y moved together; roll and pitch together).
-pub fn gain_knobs() -> Vec<Knob> {
+pub fn gain_knobs() -> Vec<Knob<RawCascade>> {
     use KnobKind::Gain;
     vec![
-        knob!("position.kp[x,y]", Gain, 1.0, |c| c.position.kp, [0, 1]),
-        knob!("position.kp[z]", Gain, 1.0, |c| c.position.kp, [2]),
-        knob!("velocity.kp[x,y]", Gain, 5.0, |c| c.velocity.kp, [0, 1]),
-        knob!("velocity.kp[z]", Gain, 4.0, |c| c.velocity.kp, [2]),
-        knob!("velocity.ki[x,y]", Gain, 0.5, |c| c.velocity.ki, [0, 1]),
-        knob!("velocity.ki[z]", Gain, 0.5, |c| c.velocity.ki, [2]),
-        knob!("velocity.kd[x,y]", Gain, 0.5, |c| c.velocity.kd, [0, 1]),
-        knob!("velocity.kd[z]", Gain, 0.5, |c| c.velocity.kd, [2]),
-        knob!("attitude.kp[roll,pitch]", Gain, 8.0, |c| c.attitude.kp, [0, 1]),
-        knob!("attitude.kp[yaw]", Gain, 8.0, |c| c.attitude.kp, [2]),
-        knob!("rate.kp[p,q]", Gain, 1.5, |c| c.rate.kp, [0, 1]),
-        knob!("rate.kp[r]", Gain, 1.0, |c| c.rate.kp, [2]),
-        knob!("rate.kd[p,q]", Gain, 0.04, |c| c.rate.kd, [0, 1]),
-        knob!("rate.kd[r]", Gain, 0.1, |c| c.rate.kd, [2]),
+        knob!(RawCascade, "position.kp[x,y]", Gain, 1.0, |c| c.position.kp, [0, 1]),
+        knob!(RawCascade, "position.kp[z]", Gain, 1.0, |c| c.position.kp, [2]),
+        knob!(RawCascade, "velocity.kp[x,y]", Gain, 5.0, |c| c.velocity.kp, [0, 1]),
+        knob!(RawCascade, "velocity.kp[z]", Gain, 4.0, |c| c.velocity.kp, [2]),
+        knob!(RawCascade, "velocity.ki[x,y]", Gain, 0.5, |c| c.velocity.ki, [0, 1]),
+        knob!(RawCascade, "velocity.ki[z]", Gain, 0.5, |c| c.velocity.ki, [2]),
+        knob!(RawCascade, "velocity.kd[x,y]", Gain, 0.5, |c| c.velocity.kd, [0, 1]),
+        knob!(RawCascade, "velocity.kd[z]", Gain, 0.5, |c| c.velocity.kd, [2]),
+        knob!(RawCascade, "attitude.kp[roll,pitch]", Gain, 8.0, |c| c.attitude.kp, [0, 1]),
+        knob!(RawCascade, "attitude.kp[yaw]", Gain, 8.0, |c| c.attitude.kp, [2]),
+        knob!(RawCascade, "rate.kp[p,q]", Gain, 1.5, |c| c.rate.kp, [0, 1]),
+        knob!(RawCascade, "rate.kp[r]", Gain, 1.0, |c| c.rate.kp, [2]),
+        knob!(RawCascade, "rate.kd[p,q]", Gain, 0.04, |c| c.rate.kd, [0, 1]),
+        knob!(RawCascade, "rate.kd[r]", Gain, 0.1, |c| c.rate.kd, [2]),
     ]
 }
 
 /// The derivative filters' time constants of the velocity and rate loops (a noisy measurement
 /// wants them; a noise-free one does not).
-pub fn filter_knobs() -> Vec<Knob> {
+pub fn filter_knobs() -> Vec<Knob<RawCascade>> {
     use KnobKind::Gain;
     vec![
         Knob {
@@ -121,7 +146,7 @@ pub fn filter_knobs() -> Vec<Knob> {
 
 /// The fractional orders of the velocity and rate loops (for `kind = "fopid"` loops), x and y
 /// (p and q) moved together.
-pub fn order_knobs() -> Vec<Knob> {
+pub fn order_knobs() -> Vec<Knob<RawCascade>> {
     macro_rules! order {
         ($name:expr, $loop:ident . $field:ident) => {
             Knob {
@@ -129,7 +154,7 @@ pub fn order_knobs() -> Vec<Knob> {
                 kind: KnobKind::Order,
                 seed: 1.0,
                 get: |c| order_get(&c.$loop.$field),
-                set: |c, x| set_order(&mut c.$loop.$field, &[0, 1], x),
+                set: |c, x| set_triple(&mut c.$loop.$field, &[0, 1], x, 1.0),
             }
         };
     }
@@ -141,8 +166,65 @@ pub fn order_knobs() -> Vec<Knob> {
     ]
 }
 
-fn set_order(o: &mut Option<[f64; 3]>, idx: &[usize], x: f64) {
-    let mut v = o.unwrap_or([1.0; 3]);
+/// The gains of the geometric controller (x and y moved together; roll and pitch together).
+pub fn se3_knobs() -> Vec<Knob<RawGeometric>> {
+    use KnobKind::Gain;
+    vec![
+        knob!(RawGeometric, "position.kp[x,y]", Gain, 6.0, |c| c.position.kp, [0, 1]),
+        knob!(RawGeometric, "position.kp[z]", Gain, 10.0, |c| c.position.kp, [2]),
+        knob!(RawGeometric, "position.kv[x,y]", Gain, 4.0, |c| c.position.kv, [0, 1]),
+        knob!(RawGeometric, "position.kv[z]", Gain, 6.0, |c| c.position.kv, [2]),
+        knob!(RawGeometric, "position.ki[x,y]", Gain, 0.5, |c| c.position.ki, [0, 1]),
+        knob!(RawGeometric, "position.ki[z]", Gain, 1.0, |c| c.position.ki, [2]),
+        knob!(RawGeometric, "attitude.kr[roll,pitch]", Gain, 120.0, |c| c.attitude.kr, [0, 1]),
+        knob!(RawGeometric, "attitude.kr[yaw]", Gain, 50.0, |c| c.attitude.kr, [2]),
+        knob!(RawGeometric, "attitude.kw[p,q]", Gain, 24.0, |c| c.attitude.kw, [0, 1]),
+        knob!(RawGeometric, "attitude.kw[r]", Gain, 14.0, |c| c.attitude.kw, [2]),
+    ]
+}
+
+/// The weights of the LQR (x and y moved together; roll and pitch together; the integral
+/// weights only when the file has them).
+pub fn lqr_knobs() -> Vec<Knob<RawLqr>> {
+    use KnobKind::Gain;
+    vec![
+        knob!(RawLqr, "weights.position[x,y]", Gain, 400.0, |c| c.weights.position, [0, 1]),
+        knob!(RawLqr, "weights.position[z]", Gain, 400.0, |c| c.weights.position, [2]),
+        knob!(RawLqr, "weights.velocity[x,y]", Gain, 25.0, |c| c.weights.velocity, [0, 1]),
+        knob!(RawLqr, "weights.velocity[z]", Gain, 25.0, |c| c.weights.velocity, [2]),
+        knob!(RawLqr, "weights.attitude[roll,pitch]", Gain, 300.0, |c| c.weights.attitude, [0, 1]),
+        knob!(RawLqr, "weights.attitude[yaw]", Gain, 300.0, |c| c.weights.attitude, [2]),
+        knob!(RawLqr, "weights.rate[p,q]", Gain, 4.0, |c| c.weights.rate, [0, 1]),
+        knob!(RawLqr, "weights.rate[r]", Gain, 4.0, |c| c.weights.rate, [2]),
+        Knob {
+            name: "weights.thrust",
+            kind: Gain,
+            seed: 0.25,
+            get: |c| c.weights.thrust,
+            set: |c, x| c.weights.thrust = x,
+        },
+        knob!(RawLqr, "weights.torque[x,y]", Gain, 100.0, |c| c.weights.torque, [0, 1]),
+        knob!(RawLqr, "weights.torque[z]", Gain, 100.0, |c| c.weights.torque, [2]),
+        Knob {
+            name: "weights.integral[x,y]",
+            kind: Gain,
+            seed: 10.0,
+            get: |c| c.weights.integral.map_or(0.0, |v| v[0]),
+            set: |c, x| set_triple(&mut c.weights.integral, &[0, 1], x, x),
+        },
+        Knob {
+            name: "weights.integral[z]",
+            kind: Gain,
+            seed: 10.0,
+            get: |c| c.weights.integral.map_or(0.0, |v| v[2]),
+            set: |c, x| set_triple(&mut c.weights.integral, &[2], x, x),
+        },
+    ]
+}
+
+/// Sets entries `idx` of an optional triple to `x` (an absent triple starts as `[absent; 3]`).
+fn set_triple(o: &mut Option<[f64; 3]>, idx: &[usize], x: f64, absent: f64) {
+    let mut v = o.unwrap_or([absent; 3]);
     for &i in idx {
         v[i] = x;
     }
@@ -182,29 +264,29 @@ pub const REALISTIC_SEEDS: [u64; 2] = [0, 1];
 /// [`REALISTIC_SEEDS`]); `None` if it is invalid, does not fly cleanly, or crashes in the
 /// realistic world.
 pub fn evaluate(
-    raw: &RawCascade,
+    raw: &impl Tunable,
     vehicle: &Vehicle,
     path: &Path,
     opts: &SimOptions,
     realistic: Option<&Conditions>,
 ) -> Option<Evaluation> {
-    let cascade = Cascade::new(raw.clone(), vehicle, 1.0 / opts.tick_hz).ok()?;
-    let nominal = fly(&cascade, vehicle, path, opts, Perturbation::default()).ok()?;
+    let controller = raw.build(vehicle, 1.0 / opts.tick_hz)?;
+    let nominal = fly(&controller, vehicle, path, opts, Perturbation::default()).ok()?;
     if !clean(&nominal) {
         return None;
     }
-    let perturbed = fly(&cascade, vehicle, path, opts, Perturbation::ROBUSTNESS).ok()?;
+    let perturbed = fly(&controller, vehicle, path, opts, Perturbation::ROBUSTNESS).ok()?;
     let pos_mae = |f: &Flight| f.metrics.axes[..3].iter().map(|a| a.mae).sum::<f64>();
     if !clean(&perturbed) || pos_mae(&perturbed) > 1.5 * pos_mae(&nominal) + 1e-3 {
         return None;
     }
     let margin_violation =
-        fly(&cascade, vehicle, path, opts, Perturbation::MARGIN).map_or(usize::MAX, |f| f.clipped_ticks);
+        fly(&controller, vehicle, path, opts, Perturbation::MARGIN).map_or(usize::MAX, |f| f.clipped_ticks);
     let (mut realistic_clipped, mut c) = (0, cost(&nominal));
     if let Some(world) = realistic {
         c = 0.0;
         for seed in REALISTIC_SEEDS {
-            let f = fly_in(&cascade, vehicle, path, opts, world, seed).ok()?;
+            let f = fly_in(&controller, vehicle, path, opts, world, seed).ok()?;
             if f.crash.is_some() || !f.metrics.axes.iter().all(|a| a.mae.is_finite()) {
                 return None;
             }
@@ -226,15 +308,28 @@ impl Evaluation {
 
 /// The result of a tuning run.
 #[derive(Debug, Clone)]
-pub struct TuneResult {
+pub struct TuneResult<R> {
     /// The best controller file found.
-    pub best: RawCascade,
+    pub best: R,
     /// Its evaluation.
     pub evaluation: Evaluation,
     /// The starting cost.
     pub start_cost: f64,
     /// Evaluations spent.
     pub evaluations: usize,
+}
+
+impl<R> TuneResult<R> {
+    /// The same result with the best file turned into another type (such as a
+    /// [`RawController`]).
+    pub fn map<S>(self, f: impl FnOnce(R) -> S) -> TuneResult<S> {
+        TuneResult {
+            best: f(self.best),
+            evaluation: self.evaluation,
+            start_cost: self.start_cost,
+            evaluations: self.evaluations,
+        }
+    }
 }
 
 /// Error of a tuning run.
@@ -249,29 +344,29 @@ pub enum TuneError {
 
 /// Coordinate search from `start` over `knobs` (see the module docs). `progress(evals, cost)` is
 /// called after each evaluation with the best margin violation and cost so far.
-pub fn tune(
-    start: &RawCascade,
-    knobs: &[Knob],
+pub fn tune<R: Tunable>(
+    start: &R,
+    knobs: &[Knob<R>],
     vehicle: &Vehicle,
     path: &Path,
     opts: &SimOptions,
     max_evals: usize,
     progress: impl FnMut(usize, usize, f64),
-) -> Result<TuneResult, TuneError> {
+) -> Result<TuneResult<R>, TuneError> {
     tune_in(start, knobs, vehicle, path, opts, None, max_evals, progress)
 }
 
 /// As [`tune`], ranking by the flights in a `realistic` world when given (see the module docs).
-pub fn tune_in(
-    start: &RawCascade,
-    knobs: &[Knob],
+pub fn tune_in<R: Tunable>(
+    start: &R,
+    knobs: &[Knob<R>],
     vehicle: &Vehicle,
     path: &Path,
     opts: &SimOptions,
     realistic: Option<&Conditions>,
     max_evals: usize,
     mut progress: impl FnMut(usize, usize, f64),
-) -> Result<TuneResult, TuneError> {
+) -> Result<TuneResult<R>, TuneError> {
     let mut best = start.clone();
     let mut best_eval = evaluate(&best, vehicle, path, opts, realistic).ok_or(TuneError::StartNotClean)?;
     let start_cost = best_eval.cost;

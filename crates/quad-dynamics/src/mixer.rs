@@ -76,6 +76,11 @@ impl Mixer {
         &self.inverse
     }
 
+    /// The limits `[w_min^2, w_max^2]` of the squared rotor speeds, (rad/s)^2.
+    pub fn squared_speed_range(&self) -> (f64, f64) {
+        (self.w2_min, self.w2_max)
+    }
+
     /// The wrench `[T, tau_x, tau_y, tau_z]` produced by rotor speeds (no clamping).
     pub fn wrench(&self, speeds: &[f64; 4]) -> Vector4<f64> {
         self.allocation * Vector4::from_iterator(speeds.iter().map(|w| w * w))

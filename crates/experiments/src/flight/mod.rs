@@ -8,7 +8,7 @@ mod metrics;
 pub use in_loop::EstimationErrors;
 pub use metrics::{AXES, AxisErrors, Metrics, RotorUse};
 
-use control_pid::{Cascade, CascadeCommand, Controller, FlatModel, flat_state};
+use control_pid::{Cascade, CascadeCommand, Controller, FlatModel, FlatOutput, flat_state};
 use quad_dynamics::rotation::{euler_from_rotation, wrap_angle};
 use quad_dynamics::state::{block, idx};
 use quad_dynamics::{
@@ -138,34 +138,44 @@ pub fn desired_at(model: &FlatModel, path: &Path, t: f64) -> [f64; 6] {
     [r.position.x, r.position.y, r.position.z, e.x, e.y, r.yaw]
 }
 
-/// Flies `cascade` along `path` on `vehicle` from a hover at the path's start, with RK4 at the
+/// A controller that flies a flat reference (the cascade, the geometric controller, the LQR, or any
+/// of them as [`control_pid::AnyController`]).
+pub trait Tracker:
+    Controller<Reference = FlatOutput, Measurement = StateVector, Command = CascadeCommand>
+{
+}
+
+impl<C: Controller<Reference = FlatOutput, Measurement = StateVector, Command = CascadeCommand>> Tracker
+    for C
+{
+}
+
+/// Flies `controller` along `path` on `vehicle` from a hover at the path's start, with RK4 at the
 /// given substep and tick rate of `opts` (its duration is the path's) and the perturbation, the
-/// controller reading the true state in still air. The cascade's own feedforward setting applies
-/// (PID+FF: flatness).
+/// controller reading the true state in still air. The controller's own feedforward setting
+/// applies (PID+FF: flatness).
 pub fn fly(
-    cascade: &Cascade,
+    controller: &impl Tracker,
     vehicle: &Vehicle,
     path: &Path,
     opts: &SimOptions,
     perturbation: Perturbation,
 ) -> Result<Flight, DynamicsError> {
-    fly_in(cascade, vehicle, path, opts, &perturbation.into(), 0)
+    fly_in(controller, vehicle, path, opts, &perturbation.into(), 0)
 }
 
 /// As [`fly`], under `conditions` with the flight's `seed` (sensor noise, turbulence).
 pub fn fly_in(
-    cascade: &Cascade,
+    controller: &impl Tracker,
     vehicle: &Vehicle,
     path: &Path,
     opts: &SimOptions,
     conditions: &Conditions,
     seed: u64,
 ) -> Result<Flight, DynamicsError> {
-    let ff = cascade.feedforward();
-    fly_guided_in(cascade, vehicle, path, opts, conditions, seed, |t| {
-        let r = path.at(t);
-        let f = ff.then(|| cascade.flatness_feedforward(&r));
-        (r, f)
+    fly_loop(vehicle, path, opts, conditions, seed, |x0| {
+        let mut state = controller.init(x0);
+        move |t, x| controller.update(&mut state, &path.at(t), x)
     })
 }
 
@@ -177,21 +187,9 @@ pub fn fly_with(
     path: &Path,
     opts: &SimOptions,
     perturbation: Perturbation,
-    guide: impl FnMut(f64) -> (control_pid::FlatOutput, Option<control_pid::Feedforward>),
+    mut guide: impl FnMut(f64) -> (FlatOutput, Option<control_pid::Feedforward>),
 ) -> Result<Flight, DynamicsError> {
-    fly_guided_in(cascade, vehicle, path, opts, &perturbation.into(), 0, guide)
-}
-
-fn fly_guided_in(
-    cascade: &Cascade,
-    vehicle: &Vehicle,
-    path: &Path,
-    opts: &SimOptions,
-    conditions: &Conditions,
-    seed: u64,
-    mut guide: impl FnMut(f64) -> (control_pid::FlatOutput, Option<control_pid::Feedforward>),
-) -> Result<Flight, DynamicsError> {
-    fly_loop(vehicle, path, opts, conditions, seed, |x0| {
+    fly_loop(vehicle, path, opts, &perturbation.into(), 0, |x0| {
         let mut state = cascade.init(x0);
         move |t, x| {
             let (r, ff) = guide(t);

@@ -37,7 +37,7 @@ use crate::conditions::{Conditions, ConditionsConfig, ConditionsError};
 use crate::config::{ExperimentConfig, RunConfig, RunOptimizer, SimConfig};
 use crate::flight::{Crash, CrashLimits, CrashReason, EstimationErrors, Metrics, fly_controller_in, fly_in};
 use crate::pinn::{PinnController, PinnOptions};
-use crate::run::{Bench, Prepared, RunError, RunRow, prepare, resolve_controller};
+use crate::run::{Bench, Prepared, RunError, RunRow, prepare, resolve_cascade};
 use crate::store::{ReadError, json, json_files, read_json, slug, write_bytes};
 use crate::trajectory::TrajectoryConfig;
 
@@ -340,7 +340,7 @@ impl Study {
         let dt = 1.0 / config.sim.tick_hz;
         let mut pinn_cascades = Vec::new();
         for name in names {
-            let cascade = resolve_controller(&name, vehicle, dt, read)?;
+            let cascade = resolve_cascade(&name, vehicle, dt, read)?;
             pinn_cascades.push((name, cascade));
         }
         let sim = config.sim.options();
@@ -530,9 +530,9 @@ impl Study {
         let (v, p, o) = (&self.vehicle, &self.prepared.path, &self.sim);
         let flight = match &unit.controller {
             ControllerId::Baseline(name) => {
-                let cascade: &Cascade =
+                let controller =
                     &self.prepared.baselines.iter().find(|(n, _)| n == name).expect("a baseline").1;
-                fly_in(cascade, v, p, o, &cond.conditions, seed)
+                fly_in(controller, v, p, o, &cond.conditions, seed)
             }
             ControllerId::Pinn { .. } => match pinns.iter().find(|(k, _)| *k == unit.controller) {
                 Some((_, c)) => fly_controller_in(c, v, p, o, &cond.conditions, seed),
