@@ -1,9 +1,11 @@
 //! Flights of the star with the committed controller files: the figures the controllers issue
-//! asks for, robustness, and FOPID at lambda = mu = 1 flying exactly as PID.
+//! asks for, robustness, FOPID at lambda = mu = 1 flying exactly as PID, and the SE(3) and LQR
+//! controllers in the ideal world and on the EKF's estimate.
 
-use control_pid::Cascade;
+use control_pid::{AnyController, Cascade};
+use experiments::conditions::Conditions;
 use experiments::config::ExperimentConfig;
-use experiments::flight::{Flight, Perturbation, fly};
+use experiments::flight::{Flight, Perturbation, fly, fly_in};
 use experiments::trajectory::Path;
 use quad_dynamics::Vehicle;
 
@@ -73,4 +75,53 @@ fn tuned_fopid_meets_the_pid_targets() {
     let f = flight(FOPID, Perturbation::ROBUSTNESS);
     assert_eq!(f.clipped_ticks, 0);
     assert!(mae(&f, 0) <= 2e-2 && mae(&f, 3) <= 1.5e-2, "{:?}", f.metrics);
+}
+
+/// A flight of any controller file (SE(3), LQR or a cascade) under `conditions` with `seed`.
+fn flight_in(controller: &str, conditions: &Conditions, seed: u64) -> Flight {
+    let vehicle = Vehicle::paper();
+    let cfg = ExperimentConfig::star();
+    let path = Path::new(&cfg.trajectory).unwrap();
+    let opts = cfg.sim.options();
+    let c = AnyController::from_toml(controller, &vehicle, 1.0 / opts.tick_hz).unwrap();
+    fly_in(&c, &vehicle, &path, &opts, conditions, seed).unwrap()
+}
+
+const SE3: &str = include_str!("../configs/controllers/se3-tuned.toml");
+const LQR: &str = include_str!("../configs/controllers/lqr-tuned.toml");
+const SE3_REALISTIC: &str = include_str!("../configs/controllers/se3-realistic.toml");
+const LQR_REALISTIC: &str = include_str!("../configs/controllers/lqr-realistic.toml");
+
+#[test]
+fn tuned_se3_and_lqr_fly_the_star_within_their_bounds() {
+    // docs/controllers.md: nominal x, y MAE 0.24 mm (SE(3)) and 0.48 mm (LQR), roll and pitch
+    // 0.9-1.0 mrad; with 2 ms and 1.5x slower motors the attitude errors grow most (SE(3) roll
+    // 7.9 mrad).
+    for (name, file, pos) in [("se3-tuned", SE3, 1e-3), ("lqr-tuned", LQR, 1.5e-3)] {
+        for (p, att) in [(Perturbation::default(), 2e-3), (Perturbation::ROBUSTNESS, 1.2e-2)] {
+            let f = flight_in(file, &p.into(), 0);
+            assert_eq!(f.clipped_ticks, 0, "{name} {p:?}");
+            assert!(mae(&f, 0) <= pos && mae(&f, 1) <= pos, "{name} {p:?}: {:?}", f.metrics);
+            assert!(mae(&f, 2) <= 2e-4, "{name} {p:?}: {:?}", f.metrics);
+            assert!(mae(&f, 3) <= att && mae(&f, 4) <= att, "{name} {p:?}: {:?}", f.metrics);
+        }
+    }
+}
+
+#[test]
+fn realistic_se3_and_lqr_fly_on_the_ekf_estimate_within_their_bounds() {
+    // The star config's [conditions] (motion capture + IMU into the EKF, light Dryden turbulence),
+    // seeds 2 and 3 (the tuning flew 0 and 1): measured x, y MAE 1.0-1.8 cm, roll and pitch
+    // 26-42 mrad (pidff-realistic: 1.6-2.6 cm, 28-41 mrad). docs/robustness.md has 20 seeds.
+    let vehicle = Vehicle::paper();
+    let cfg = ExperimentConfig::star();
+    let world = Conditions::new(cfg.conditions.clone(), &cfg.sim.options(), &vehicle).unwrap();
+    for (name, file) in [("se3-realistic", SE3_REALISTIC), ("lqr-realistic", LQR_REALISTIC)] {
+        for seed in [2, 3] {
+            let f = flight_in(file, &world, seed);
+            assert!(f.crash.is_none(), "{name} seed {seed}: {:?}", f.crash);
+            assert!(mae(&f, 0) <= 3e-2 && mae(&f, 1) <= 3e-2, "{name} seed {seed}: {:?}", f.metrics);
+            assert!(mae(&f, 3) <= 6e-2 && mae(&f, 4) <= 6e-2, "{name} seed {seed}: {:?}", f.metrics);
+        }
+    }
 }

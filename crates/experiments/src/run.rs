@@ -19,7 +19,7 @@ use crate::pinn::{PinnController, PinnOptions, Plan, PlanErrors, build, plan_err
 use crate::trajectory::{Path, TrajectoryError};
 
 /// The controller files bundled with the program, by name.
-pub const BUNDLED_CONTROLLERS: [(&str, &str); 10] = [
+pub const BUNDLED_CONTROLLERS: [(&str, &str); 14] = [
     ("pid-reference", include_str!("../../../configs/controllers/pid-reference.toml")),
     ("pid-tuned", include_str!("../../../configs/controllers/pid-tuned.toml")),
     ("fopid-start", include_str!("../../../configs/controllers/fopid-start.toml")),
@@ -29,7 +29,11 @@ pub const BUNDLED_CONTROLLERS: [(&str, &str); 10] = [
     ("pid-realistic", include_str!("../../../configs/controllers/pid-realistic.toml")),
     ("pidff-realistic", include_str!("../../../configs/controllers/pidff-realistic.toml")),
     ("se3-start", include_str!("../../../configs/controllers/se3-start.toml")),
+    ("se3-tuned", include_str!("../../../configs/controllers/se3-tuned.toml")),
+    ("se3-realistic", include_str!("../../../configs/controllers/se3-realistic.toml")),
     ("lqr-start", include_str!("../../../configs/controllers/lqr-start.toml")),
+    ("lqr-tuned", include_str!("../../../configs/controllers/lqr-tuned.toml")),
+    ("lqr-realistic", include_str!("../../../configs/controllers/lqr-realistic.toml")),
 ];
 
 /// Errors before or during a run.
