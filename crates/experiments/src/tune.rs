@@ -446,4 +446,35 @@ mod tests {
         assert_eq!(raw.velocity.kp, [5.25, 5.25, 4.25]);
         assert_eq!(raw.rate.mu, Some([1.25, 1.25, 1.0]));
     }
+
+    #[test]
+    fn se3_and_lqr_knobs_move_the_fields_they_name_and_search() {
+        let se3 = include_str!("../../../configs/controllers/se3-start.toml");
+        let RawController::Se3(mut raw) = RawController::from_toml(se3).unwrap() else {
+            panic!("an se3 file")
+        };
+        for k in se3_knobs() {
+            let v = (k.get)(&raw);
+            (k.set)(&mut raw, v + 0.25);
+            assert_eq!((k.get)(&raw), v + 0.25, "{}", k.name);
+        }
+        assert_eq!(raw.attitude.kw, [24.25, 24.25, 14.25]);
+        let lqr = include_str!("../../../configs/controllers/lqr-start.toml");
+        let RawController::Lqr(mut raw) = RawController::from_toml(lqr).unwrap() else {
+            panic!("an lqr file")
+        };
+        let start = raw.clone();
+        for k in lqr_knobs() {
+            let v = (k.get)(&raw);
+            (k.set)(&mut raw, 2.0 * v);
+            assert_eq!((k.get)(&raw), 2.0 * v, "{}", k.name);
+        }
+        assert_eq!(raw.weights.thrust, 2.0 * start.weights.thrust);
+        // A short search from each start never ends worse than it began.
+        let cfg = ExperimentConfig::star();
+        let path = Path::new(&cfg.trajectory).unwrap();
+        let opts = cfg.sim.options();
+        let r = tune(&start, &lqr_knobs(), &Vehicle::paper(), &path, &opts, 4, |_, _, _| {}).unwrap();
+        assert!(r.evaluation.cost <= r.start_cost && r.evaluations == 4);
+    }
 }
