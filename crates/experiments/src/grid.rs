@@ -780,7 +780,11 @@ mod tests {
         let units = grid.units();
         let g = &grid.config().grid;
         assert_eq!((g.activations.len(), g.depths.len(), g.optimizers.len(), g.hyper.len()), (2, 3, 5, 2));
-        assert_eq!(units.len(), 5 + 2 * 3 * 5 * 2 * g.seeds, "five baselines (PID, FOPID, PID+FF, SE(3), LQR)");
+        assert_eq!(
+            units.len(),
+            5 + 2 * 3 * 5 * 2 * g.seeds,
+            "five baselines (PID, FOPID, PID+FF, SE(3), LQR)"
+        );
         let ids: BTreeSet<String> = units.iter().map(Unit::id).collect();
         assert_eq!(ids.len(), units.len(), "ids are unique");
         assert!(ids.contains("tanh-d6-glfgd-paper-s0") && ids.contains("baseline-pid-tuned"));
