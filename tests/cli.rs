@@ -324,8 +324,8 @@ fn robust_runs_a_study_resumes_it_and_writes_its_report() {
     };
     let o = args(&[]);
     assert!(o.status.success(), "{}", stderr(&o));
-    // 4 conditions x (5 baselines + 1 PINN in 2 cascades) x 2 seeds.
-    assert_eq!(std::fs::read_dir(out.join("flights")).unwrap().count(), 4 * 7 * 2);
+    // 4 conditions x (9 baselines + 1 PINN in 2 cascades) x 2 seeds.
+    assert_eq!(std::fs::read_dir(out.join("flights")).unwrap().count(), 4 * 11 * 2);
     let md = std::fs::read_to_string(out.join("report/robustness.md")).unwrap();
     for needle in [
         "| ideal | pid-tuned |",

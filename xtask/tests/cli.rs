@@ -76,12 +76,12 @@ fn a_tiny_grid_runs_resumes_and_reports() {
     let first = xtask(&args);
     assert!(first.status.success(), "{}", String::from_utf8_lossy(&first.stderr));
     let log = String::from_utf8_lossy(&first.stderr);
-    assert!(log.contains("13 runs") && log.contains("baseline-pid-tuned: PID (pid-tuned): ok"), "{log}");
+    assert!(log.contains("15 runs") && log.contains("baseline-pid-tuned: PID (pid-tuned): ok"), "{log}");
     // Again without --resume: refused; with it: nothing left to do.
     fails_with(&xtask(&args), &["--resume"]);
     let resumed = xtask(&[&args[..], &["--resume"]].concat());
     let log = String::from_utf8_lossy(&resumed.stderr);
-    assert!(resumed.status.success() && log.contains("0 runs and 0 sweeps computed, 13 kept"), "{log}");
+    assert!(resumed.status.success() && log.contains("0 runs and 0 sweeps computed, 15 kept"), "{log}");
     let report = xtask(&["report", &out]);
     assert!(report.status.success(), "{}", String::from_utf8_lossy(&report.stderr));
     let tables = String::from_utf8_lossy(&report.stdout);

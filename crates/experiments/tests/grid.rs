@@ -40,7 +40,7 @@ fn opts(out: &Path, jobs: usize) -> AblateOptions {
 fn one_or_two_threads_give_the_same_files_and_a_killed_grid_resumes() {
     let grid = tiny();
     let units = grid.units().len();
-    assert_eq!(units, 3 + 2 * 2 * 2 * 5 * 2);
+    assert_eq!(units, 5 + 2 * 2 * 2 * 5 * 2);
     let (a, b) = (scratch("j1"), scratch("j2"));
     let one = ablate(&grid, &opts(&a, 1), &|_| {}).unwrap();
     let two = ablate(&grid, &opts(&b, 2), &|_| {}).unwrap();
@@ -58,7 +58,7 @@ fn one_or_two_threads_give_the_same_files_and_a_killed_grid_resumes() {
         .iter()
         .filter(|r| r.row.metrics.is_some() && !matches!(&r.unit, Unit::Pinn { seed, .. } if *seed != 0))
         .count();
-    assert!(kept >= 3 + 20, "{kept}: the baselines and at least the tuned cells fly");
+    assert!(kept >= 5 + 20, "{kept}: the baselines and at least the tuned cells fly");
     let weights =
         runs.iter().filter(|r| matches!(&r.unit, Unit::Pinn { seed: 0, .. }) && r.row.plan.is_some()).count();
     assert!(weights >= 20, "{weights}: every first-seed PINN that trained keeps its weights");
