@@ -460,33 +460,56 @@ fn run_main(args: RunArgs) -> Result<()> {
         })
         .find(|d| !d.exists())
         .expect("a free name");
-    let bar = indicatif::ProgressBar::new(cfg.run.epochs as u64);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template("{msg:50} {bar:30} {pos}/{len} ({elapsed}, eta {eta})")
-            .expect("valid template"),
-    );
+    // One bar per training (they run side by side); without a terminal, plain lines instead.
+    let multi = indicatif::MultiProgress::new();
+    let style = indicatif::ProgressStyle::with_template(
+        "{prefix:8} {bar:30} {pos}/{len} epochs {msg} ({elapsed}, eta {eta})",
+    )
+    .expect("valid template");
+    let bars: std::sync::Mutex<Vec<(experiments::config::RunOptimizer, indicatif::ProgressBar)>> =
+        Default::default();
+    let every = (cfg.run.epochs / 10).max(1);
     let t0 = Instant::now();
-    let mut phase = String::new();
-    let rows = run(&cfg, &vehicle, &read, &mut |p| match p {
+    let rows = run(&cfg, &vehicle, &read, &|p| match p {
         RunProgress::Phase(s) => {
-            // Without a terminal the bar is hidden and so are its lines: log them plainly.
-            if bar.is_hidden() {
+            if multi.is_hidden() {
                 eprintln!("{s}")
             } else {
-                bar.println(&s)
+                let _ = multi.println(&s);
             }
-            bar.set_position(0);
-            phase = s;
-            bar.set_message(phase.clone());
         }
-        RunProgress::Epoch { epoch, loss, .. } => {
-            if epoch % 50 == 0 {
-                bar.set_position(epoch as u64);
-                bar.set_message(format!("{phase} (loss {loss:.3e})"));
+        RunProgress::Epoch { optimizer, epoch, total, loss } => {
+            if multi.is_hidden() {
+                if epoch % every == 0 || epoch == total {
+                    eprintln!(
+                        "{}: epoch {epoch}/{total}, loss {loss:.4e} ({:.0} s)",
+                        optimizer.label(),
+                        t0.elapsed().as_secs_f64()
+                    );
+                }
+                return;
             }
+            if epoch % 50 != 0 && epoch != total {
+                return;
+            }
+            let mut bars = bars.lock().expect("no panic while holding the bars");
+            let bar = match bars.iter().find(|(o, _)| *o == optimizer) {
+                Some((_, b)) => b.clone(),
+                None => {
+                    let b = multi.add(indicatif::ProgressBar::new(total as u64));
+                    b.set_style(style.clone());
+                    b.set_prefix(optimizer.label());
+                    bars.push((optimizer, b.clone()));
+                    b
+                }
+            };
+            bar.set_position(epoch as u64);
+            bar.set_message(format!("loss {loss:.3e}"));
         }
     })?;
-    bar.finish_and_clear();
+    for (_, b) in bars.lock().expect("no panic while holding the bars").iter() {
+        b.finish_and_clear();
+    }
     let table = markdown(&rows);
     print!("{table}");
     let meta = serde_json::json!({

@@ -186,6 +186,10 @@ fn run_writes_tables_config_and_trajectories() {
         }
     }
     assert!(table.contains("### Rotors and estimate"), "{table}");
+    // The two trainings go side by side; without a terminal each logs plain lines.
+    for line in ["Adam: epoch 60/60, loss", "GLFGD: epoch 60/60, loss"] {
+        assert!(stderr(&o).contains(line), "{line} missing from:\n{}", stderr(&o));
+    }
     let run = std::fs::read_dir(&out).unwrap().next().unwrap().unwrap().path();
     for f in [
         "summary.md",
@@ -201,6 +205,16 @@ fn run_writes_tables_config_and_trajectories() {
     }
     let csv = std::fs::read_to_string(run.join("metrics.csv")).unwrap();
     assert!(csv.lines().filter(|l| l.contains("PID (pid-tuned)")).count() == 12, "{csv}");
+    // One thread gives the same numbers as two (the trainings in turn instead of side by side).
+    let out1 = dir.join("results-1");
+    let one = Command::new(env!("CARGO_BIN_EXE_quadpinn"))
+        .args(["run", cfg.to_str().unwrap(), "--out-dir", out1.to_str().unwrap()])
+        .env("RAYON_NUM_THREADS", "1")
+        .output()
+        .unwrap();
+    assert!(one.status.success(), "{}", stderr(&one));
+    let run1 = std::fs::read_dir(&out1).unwrap().next().unwrap().unwrap().path();
+    assert_eq!(std::fs::read_to_string(run1.join("metrics.csv")).unwrap(), csv, "1 thread and 2 differ");
     let meta: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(run.join("metrics.json")).unwrap()).unwrap();
     assert_eq!(meta["seed"], 0);

@@ -6,6 +6,8 @@
 
 use std::time::Instant;
 
+use rayon::prelude::*;
+
 use control_pid::{AnyController, Cascade, ControlError, ControllerKind};
 use fracgrad::{Adam, AdamConfig, AnyOptimizer, FracConfig, FracGd, FracKind, Sgd, SgdConfig};
 use pinn_core::{Schedule, Sweep, TrainConfig, TrainStop, log_grid, stability_sweep, train};
@@ -199,6 +201,8 @@ pub enum RunProgress {
     Phase(String),
     /// A training epoch finished.
     Epoch {
+        /// The training's optimizer (the trainings of a run go side by side, one per optimizer).
+        optimizer: RunOptimizer,
         /// Epoch.
         epoch: usize,
         /// Of.
@@ -566,11 +570,14 @@ pub fn no_stable_rate(optimizer: RunOptimizer, r: &RunConfig, train_s: f64) -> R
 }
 
 /// Runs everything (see the module docs). A diverged PINN is a row with its status, never an error.
+/// The PINNs train side by side, one task per optimizer on rayon's pool (each training's blocks on
+/// the same pool); every training's numbers depend only on its own settings, so the rows are the
+/// same for any thread count. `progress` is called from the training threads.
 pub fn run(
     cfg: &ExperimentConfig,
     vehicle: &Vehicle,
     read: &dyn Fn(&str) -> Option<String>,
-    progress: &mut dyn FnMut(RunProgress),
+    progress: &(dyn Fn(RunProgress) + Sync),
 ) -> Result<Vec<RunRow>, RunError> {
     let Prepared { path, baselines, pinn_cascade, conditions } = prepare(cfg, vehicle, read)?;
     let sim = cfg.sim.options(); // validated by `prepare`, with the trajectory's length
@@ -584,8 +591,13 @@ pub fn run(
         rows.push(bench.baseline(name, controller)?);
     }
     let popts = PinnOptions::of_run(r);
-    for &kind in &r.optimizers {
-        rows.push(bench.tuned_pinn(&popts, kind, r, progress)?);
+    let trained: Vec<Result<RunRow, RunError>> = r
+        .optimizers
+        .par_iter()
+        .map(|&kind| bench.tuned_pinn(&popts, kind, r, &mut |p| progress(p)))
+        .collect();
+    for row in trained {
+        rows.push(row?);
     }
     if !conditions.config.is_ideal() {
         progress(RunProgress::Phase(format!("flying every controller in `{}`", conditions.config.label())));
@@ -624,7 +636,7 @@ impl Bench<'_> {
         progress(RunProgress::Phase(format!("training the PINN with {} at lr {lr:e}", kind.label())));
         let training = Training::tuned(kind, lr, r, r.seed);
         let mut row = self.pinn(popts, &training, &mut |epoch, loss| {
-            progress(RunProgress::Epoch { epoch, total: r.epochs, loss })
+            progress(RunProgress::Epoch { optimizer: kind, epoch, total: r.epochs, loss })
         })?;
         row.timing.train_s += sweep_s;
         Ok(row)
