@@ -249,12 +249,14 @@ fn run_writes_tables_config_and_trajectories() {
 #[test]
 fn run_rejects_bad_configs_before_any_work() {
     let dir = scratch("run-bad");
-    let cases: [(&str, &str, &[&str]); 5] = [
+    let cases: [(&str, &str, &[&str]); 7] = [
         // Inputs that used to abort (8 TB allocation) or run for days: refused before any work.
         ("tick_hz = 200.0", "tick_hz = 1e12", &["tick_hz", "1e5"]),
         ("substep_s = 0.001", "substep_s = 1e-12", &["substep_s", "1e9 plant substeps"]),
         ("optimizers = [\"adam\", \"glfgd\"]", "optimizers = [\"lbfgs\"]", &["lbfgs", "adam", "glfgd"]),
-        ("epochs = 60", "epochs = 0", &["run.epochs", "at least 1"]),
+        ("epochs = 60", "epochs = 0", &["run.epochs", "1 to 10000000"]),
+        ("points = 24", "points = 100000000", &["run.points", "2 to 1048576"]),
+        ("vertices = 5", "vertices = 1000000000000", &["trajectory.vertices", "2 to 100000"]),
         (
             "controllers = [\"pid-tuned\", \"pidff-tuned\"]",
             "controllers = [\"nope\"]",

@@ -414,6 +414,9 @@ fn no_duplicates<T: PartialEq + std::fmt::Debug>(field: &str, v: &[T]) -> Result
     Ok(())
 }
 
+/// The most units (runs) of one grid.
+pub const MAX_UNITS: usize = 100_000;
+
 impl Grid {
     /// Checks every field and resolves the controllers before any work starts. `read(name)` gives
     /// the text of a controller that is not bundled (a path).
@@ -453,6 +456,30 @@ impl Grid {
         };
         positive("width", g.width)?;
         positive("seeds", g.seeds)?;
+        // Each cell's training within the machine's means, and the grid within a count of units
+        // that a directory of records and one report can hold.
+        for &depth in &g.depths {
+            crate::run::check_training_size(cfg.run.epochs, cfg.run.points, &vec![g.width; depth]).map_err(
+                |e| match e {
+                    RunError::InvalidRun { name: "hidden", value, expected } => GridError::invalid(
+                        "grid.width and grid.depths".into(),
+                        format!("width {} x {depth} layers ({value})", g.width),
+                        expected,
+                    ),
+                    other => other.into(),
+                },
+            )?;
+        }
+        let units = cfg.run.controllers.len() as f64
+            + (g.activations.len() * g.depths.len() * g.hyper.len() * g.optimizers.len()) as f64
+                * g.seeds as f64;
+        if units > MAX_UNITS as f64 {
+            return Err(GridError::invalid(
+                "grid.seeds".into(),
+                g.seeds.to_string(),
+                format!("a grid of at most {MAX_UNITS} units: these axes give {units:e}"),
+            ));
+        }
         if !(g.paper_lr.is_finite() && g.paper_lr > 0.0) {
             return Err(GridError::invalid(
                 "grid.paper_lr".into(),

@@ -70,6 +70,16 @@ pub enum RunError {
     /// The trajectory is invalid.
     #[error(transparent)]
     Trajectory(#[from] TrajectoryError),
+    /// The `[sim]` rates are valid but too fine for a flight as long as the trajectory.
+    #[error(
+        "the trajectory lasts {duration_s} s (set by its [trajectory] fields), too long a flight for [sim]: {source}"
+    )]
+    FlightTooLong {
+        /// The trajectory's length, s.
+        duration_s: f64,
+        /// The limit it breaks.
+        source: quad_dynamics::DynamicsError,
+    },
     /// A `[run]` value is out of range.
     #[error("`run.{name}` = {value} is invalid: expected {expected}")]
     InvalidRun {
@@ -78,7 +88,7 @@ pub enum RunError {
         /// Value.
         value: String,
         /// Allowed.
-        expected: &'static str,
+        expected: String,
     },
     /// The network could not be built.
     #[error(transparent)]
@@ -263,6 +273,82 @@ pub fn schedule(kind: RunOptimizer) -> Schedule {
     if kind == RunOptimizer::Adam { Schedule::Exponential { final_factor: 0.1 } } else { Schedule::Constant }
 }
 
+/// The most training epochs of one PINN.
+pub const MAX_EPOCHS: usize = 10_000_000;
+/// The most collocation points of one PINN.
+pub const MAX_POINTS: usize = 1 << 20;
+/// The widest hidden layer.
+pub const MAX_WIDTH: usize = 8192;
+/// The most hidden layers.
+pub const MAX_DEPTH: usize = 64;
+/// The most memory one training's network, buffers and optimizer state may take, bytes (a third of
+/// the 24 GiB development machine: two trainings side by side and the rest of the process fit).
+pub const MAX_TRAINING_BYTES: f64 = 8.0 * (1u64 << 30) as f64;
+/// The most work of one training, in `epochs x points x parameters`: about three days on one core
+/// at the speed of `quadpinn run` here (256 points x 10,000 epochs x the 88,202 parameters bounded
+/// for the default 6 x 128 network, 2.3e11, take 55 s).
+pub const MAX_TRAINING_WORK: f64 = 1e15;
+/// The most learning rates of a stability sweep.
+pub const MAX_SWEEP_RATES: usize = 1000;
+
+/// The parameters of the PINN's network for `hidden` (input: time and its Fourier features, at
+/// most 33; output: the 10 planned quantities), an upper bound used by the size checks.
+fn parameter_bound(hidden: &[usize]) -> f64 {
+    let mut sizes = vec![33.0];
+    sizes.extend(hidden.iter().map(|&w| w as f64));
+    sizes.push(10.0);
+    sizes.windows(2).map(|w| (w[0] + 1.0) * w[1]).sum()
+}
+
+/// Checks the size of one training (`run.epochs`, `run.points`, `run.hidden`) against what the
+/// machine can do, before any work: each field alone, then the memory and the work together.
+pub fn check_training_size(epochs: usize, points: usize, hidden: &[usize]) -> Result<(), RunError> {
+    let bad = |name, value: String, expected: String| Err(RunError::InvalidRun { name, value, expected });
+    if !(1..=MAX_EPOCHS).contains(&epochs) {
+        return bad("epochs", epochs.to_string(), format!("1 to {MAX_EPOCHS}"));
+    }
+    if !(2..=MAX_POINTS).contains(&points) {
+        return bad("points", points.to_string(), format!("2 to {MAX_POINTS}"));
+    }
+    if hidden.is_empty() || hidden.len() > MAX_DEPTH || hidden.iter().any(|&w| w == 0 || w > MAX_WIDTH) {
+        return bad(
+            "hidden",
+            format!("{hidden:?}"),
+            format!("1 to {MAX_DEPTH} layers, each of 1 to {MAX_WIDTH} neurons"),
+        );
+    }
+    let params = parameter_bound(hidden);
+    let widest = hidden.iter().copied().max().unwrap_or(0) as f64;
+    let neurons: f64 = hidden.iter().map(|&w| w as f64).sum();
+    // f64 at most: three streams (value, two time derivatives) of activations and their adjoints
+    // per neuron and point, a scratch of the widest layer, and eight copies of the parameters
+    // (gradient, moments, fractional memory, the best weights kept).
+    let bytes = 8.0 * (6.0 * 3.0 * points as f64 * (neurons + widest) + 8.0 * params);
+    if bytes > MAX_TRAINING_BYTES {
+        return bad(
+            "points",
+            points.to_string(),
+            format!(
+                "a training of at most {:.0} GiB: {points} points on hidden {hidden:?} would take about {:.1} GiB; use fewer points or a smaller network",
+                MAX_TRAINING_BYTES / (1u64 << 30) as f64,
+                bytes / (1u64 << 30) as f64
+            ),
+        );
+    }
+    let work = epochs as f64 * points as f64 * params;
+    if work > MAX_TRAINING_WORK {
+        return bad(
+            "epochs",
+            epochs.to_string(),
+            format!(
+                "epochs x points x parameters at most {MAX_TRAINING_WORK:e} (about two days on one core): {epochs} x {points} x {params} = {work:.2e}; at most {} epochs at these points and network",
+                (MAX_TRAINING_WORK / (points as f64 * params)).floor()
+            ),
+        );
+    }
+    Ok(())
+}
+
 /// A validated run: the trajectory, the named baseline cascades and the PINN's cascade.
 #[derive(Debug, Clone)]
 pub struct Prepared {
@@ -284,15 +370,12 @@ pub fn prepare(
     read: &dyn Fn(&str) -> Option<String>,
 ) -> Result<Prepared, RunError> {
     let r = &cfg.run;
-    let bad = |name, value: String, expected| Err(RunError::InvalidRun { name, value, expected });
-    if r.epochs == 0 {
-        return bad("epochs", "0".into(), "at least 1");
-    }
-    if r.points < 2 {
-        return bad("points", r.points.to_string(), "at least 2");
-    }
-    if r.hidden.is_empty() || r.hidden.contains(&0) {
-        return bad("hidden", format!("{:?}", r.hidden), "at least one layer, each of at least 1 neuron");
+    let bad = |name, value: String, expected: &str| {
+        Err(RunError::InvalidRun { name, value, expected: expected.to_string() })
+    };
+    check_training_size(r.epochs, r.points, &r.hidden)?;
+    if r.sweep_epochs > MAX_EPOCHS {
+        return bad("sweep_epochs", r.sweep_epochs.to_string(), &format!("at most {MAX_EPOCHS}"));
     }
     if !(r.adam_lr.is_finite() && r.adam_lr > 0.0) {
         return bad("adam_lr", r.adam_lr.to_string(), "a finite learning rate > 0");
@@ -306,12 +389,28 @@ pub fn prepare(
     if r.sweep_per_decade == 0 {
         return bad("sweep_per_decade", "0".into(), "at least 1");
     }
+    let sweep_points = (r.sweep_lr[1] / r.sweep_lr[0]).log10() * r.sweep_per_decade as f64;
+    if sweep_points > MAX_SWEEP_RATES as f64 {
+        return bad(
+            "sweep_per_decade",
+            r.sweep_per_decade.to_string(),
+            &format!(
+                "at most {MAX_SWEEP_RATES} learning rates in the sweep: <= {} per decade over [{:e}, {:e}]",
+                (MAX_SWEEP_RATES as f64 / (r.sweep_lr[1] / r.sweep_lr[0]).log10()).floor(),
+                r.sweep_lr[0],
+                r.sweep_lr[1]
+            ),
+        );
+    }
     if r.sweep_epochs == 0 {
         return bad("sweep_epochs", "0".into(), "at least 1");
     }
     let path = Path::new(&cfg.trajectory)?;
     // The rates against the flight's real length, before any work.
-    SimOptions { duration_s: path.duration(), ..cfg.sim.options() }.validate()?;
+    cfg.sim.options().validate()?;
+    SimOptions { duration_s: path.duration(), ..cfg.sim.options() }
+        .validate()
+        .map_err(|source| RunError::FlightTooLong { duration_s: path.duration(), source })?;
     let dt = 1.0 / cfg.sim.tick_hz;
     let mut baselines = Vec::new();
     for name in &r.controllers {

@@ -139,7 +139,12 @@ pub struct TrajectoryError {
     pub expected: String,
 }
 
-fn check(ok: bool, name: &str, value: impl std::fmt::Display, expected: &str) -> Result<(), TrajectoryError> {
+fn check(
+    ok: bool,
+    name: &str,
+    value: impl std::fmt::Display,
+    expected: impl Into<String>,
+) -> Result<(), TrajectoryError> {
     if ok {
         Ok(())
     } else {
@@ -176,6 +181,9 @@ fn shape_poly(shape: LegShape, tau: f64) -> [f64; 5] {
     }
 }
 
+/// The most legs of a waypoint path or vertices of a star.
+pub const MAX_WAYPOINTS: usize = 100_000;
+
 impl Path {
     /// Validates a config.
     pub fn new(cfg: &TrajectoryConfig) -> Result<Self, TrajectoryError> {
@@ -194,7 +202,12 @@ impl Path {
             } => {
                 pos("radius_m", *radius_m)?;
                 check(altitude_m.is_finite(), "altitude_m", altitude_m, "a finite number")?;
-                check(*vertices >= 2, "vertices", vertices, "an integer >= 2")?;
+                check(
+                    (2..=MAX_WAYPOINTS).contains(vertices),
+                    "vertices",
+                    vertices,
+                    format!("an integer from 2 to {MAX_WAYPOINTS}"),
+                )?;
                 check(
                     *step >= 1 && step % vertices != 0,
                     "step",
@@ -205,7 +218,9 @@ impl Path {
                 let n = *vertices;
                 let pts: Vec<[f64; 3]> = (0..=n)
                     .map(|k| {
-                        let a = (start_angle_deg + 360.0 * (*step * k) as f64 / n as f64).to_radians();
+                        // The k-th vertex is `step k mod n` around the circle (no overflow for any step).
+                        let a =
+                            (start_angle_deg + 360.0 * ((*step % n) * k % n) as f64 / n as f64).to_radians();
                         [radius_m * a.cos(), radius_m * a.sin(), *altitude_m]
                     })
                     .collect();
@@ -245,7 +260,12 @@ impl Path {
         shape: LegShape,
         yaw: f64,
     ) -> Result<Self, TrajectoryError> {
-        check(pts.len() >= 2, "points_m", pts.len(), "at least two waypoints")?;
+        check(
+            (2..=MAX_WAYPOINTS + 1).contains(&pts.len()),
+            "points_m",
+            pts.len(),
+            format!("from 2 to {} waypoints", MAX_WAYPOINTS + 1),
+        )?;
         check(
             pts.iter().flatten().all(|v| v.is_finite()),
             "points_m",

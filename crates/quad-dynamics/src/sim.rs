@@ -37,6 +37,8 @@ impl Default for SimOptions {
 /// Tolerance for comparing tick and breakpoint times, s.
 const TIME_EPS: f64 = 1e-9;
 
+/// The slowest controller rate, Hz (a controller slower than once a second flies nothing).
+pub const MIN_TICK_HZ: f64 = 1.0;
 /// The fastest controller rate a flight may ask for, Hz.
 pub const MAX_TICK_HZ: f64 = 1e5;
 /// The most ticks one flight may record (each a [`Sample`] of about 230 bytes: 2.3 GB).
@@ -51,10 +53,10 @@ impl SimOptions {
     pub fn validate(&self) -> Result<(), DynamicsError> {
         let mut v = Validator::new();
         v.check(
-            self.tick_hz.is_finite() && self.tick_hz > 0.0 && self.tick_hz <= MAX_TICK_HZ,
+            self.tick_hz.is_finite() && self.tick_hz >= MIN_TICK_HZ && self.tick_hz <= MAX_TICK_HZ,
             "tick_hz",
             self.tick_hz,
-            format!("a finite number in (0, {MAX_TICK_HZ:e}] Hz"),
+            format!("a finite number in [{MIN_TICK_HZ}, {MAX_TICK_HZ:e}] Hz"),
         );
         v.check(
             self.substep_s.is_finite()
@@ -62,7 +64,7 @@ impl SimOptions {
                 && self.substep_s <= 1.0 / self.tick_hz + TIME_EPS,
             "substep_s",
             self.substep_s,
-            format!("> 0 and <= the tick period ({} s)", 1.0 / self.tick_hz),
+            format!("> 0 and <= the tick period 1 / tick_hz ({} s)", 1.0 / self.tick_hz),
         );
         v.positive("duration_s", self.duration_s);
         v.non_negative("latency_s", self.latency_s);

@@ -88,7 +88,7 @@ impl Sensors {
                 rate_ok(r) && below_imu,
                 name,
                 r,
-                format!("a finite number in (0, {MAX_RATE_HZ}] and <= sensors.imu_rate_hz ({imu_rate_hz})"),
+                format!("a finite number in (0, {MAX_RATE_HZ}] and <= sensors.imu_rate_hz ({imu_rate_hz}; the IMU samples at the controller's tick_hz)"),
             );
         };
         if let Some(m) = &config.mocap {
