@@ -16,16 +16,21 @@
 //! (`pinn_core::weights`; `quadpinn fly --pinn-weights` flies it again). Every file is written
 //! atomically ([`crate::store`]), the trajectory and weights before their record, so a grid
 //! killed at any moment leaves only whole files; with `resume` the units whose record exists are
-//! skipped. Units run in parallel on a rayon pool of `jobs` threads, each unit on one thread; a
-//! unit's numbers do not depend on the others or on the order, so any `jobs` gives the same files
-//! apart from their `timing` fields.
+//! skipped. Units run in parallel on a pool of `jobs` threads, each unit on one thread, heaviest
+//! first ([`Grid::work_order`]: each free thread takes the next unit of that list); a unit's
+//! numbers do not depend on the others or on the order, so any `jobs` gives the same files apart
+//! from their `timing` fields.
 //!
-//! Sharding: unit `i` of the full list (in the order of [`Grid::units`]) belongs to shard
-//! `i mod n + 1` of `n`. A shard computes the sweeps its own units need (the sweeps are
-//! deterministic, so two shards that both need one write identical files).
+//! Sharding: the units are dealt out heaviest first to the shard with the least work so far
+//! ([`Grid::shard_units`]; the work of a unit is the parameter count of its network, every PINN of
+//! a grid training the same epochs on the same points), so the shards' work differs by at most one
+//! unit's. A shard computes the sweeps its own units need (the sweeps are deterministic, so two
+//! shards that both need one write identical files).
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path as FsPath, PathBuf};
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
 use pinn_core::{Activation, Schedule};
 use quad_dynamics::{SimOptions, Vehicle};
@@ -228,11 +233,6 @@ pub struct Shard {
 impl Shard {
     /// The whole grid.
     pub const ALL: Shard = Shard { index: 1, count: 1 };
-
-    /// Whether unit `i` (0-based, in [`Grid::units`] order) belongs to this shard.
-    pub fn owns(&self, i: usize) -> bool {
-        i % self.count + 1 == self.index
-    }
 }
 
 impl std::str::FromStr for Shard {
@@ -521,6 +521,39 @@ impl Grid {
         units
     }
 
+    /// The work of a unit, in network parameters (every PINN of a grid trains the same epochs on
+    /// the same points; a tuned cell's sweep is computed before the runs); 0 for a baseline flight.
+    pub fn cost(&self, unit: &Unit) -> f64 {
+        match unit {
+            Unit::Baseline(_) => 0.0,
+            Unit::Pinn { cell, .. } => crate::run::parameter_bound(&vec![self.cfg.grid.width; cell.depth]),
+        }
+    }
+
+    /// Every unit, heaviest first (ties in [`Grid::units`] order): the order in which the pool
+    /// starts them and the shards are dealt.
+    pub fn work_order(&self) -> Vec<Unit> {
+        let mut units = self.units();
+        units.sort_by(|a, b| self.cost(b).total_cmp(&self.cost(a)));
+        units
+    }
+
+    /// The units of `shard`, heaviest first: the work order dealt out unit by unit to the shard
+    /// with the least work so far (ties: the lowest index).
+    pub fn shard_units(&self, shard: Shard) -> Vec<Unit> {
+        let mut load = vec![0.0f64; shard.count];
+        let mut mine = Vec::new();
+        for unit in self.work_order() {
+            let k =
+                (0..shard.count).min_by(|&a, &b| load[a].total_cmp(&load[b])).expect("at least one shard");
+            load[k] += self.cost(&unit);
+            if k + 1 == shard.index {
+                mine.push(unit);
+            }
+        }
+        mine
+    }
+
     fn bench(&self) -> Bench<'_> {
         Bench {
             vehicle: &self.vehicle,
@@ -677,8 +710,7 @@ pub fn ablate(
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => write_bytes(&grid_file, text.as_bytes())?,
         Err(e) => return Err(e.into()),
     }
-    let units: Vec<Unit> =
-        grid.units().into_iter().enumerate().filter(|(i, _)| opts.shard.owns(*i)).map(|(_, u)| u).collect();
+    let units = grid.shard_units(opts.shard);
     let mut todo = Vec::new();
     let mut skipped = 0;
     for unit in units {
@@ -731,27 +763,46 @@ pub fn ablate(
             .collect::<Result<_, GridError>>()?;
         let sweep_ids = computed.iter().map(|r| r.key.id()).collect();
         have.extend(computed.into_iter().map(|r| (r.key.clone(), r)));
-        let mut ids: Vec<String> = todo
-            .par_iter()
-            .map(|unit| {
-                let id = unit.id();
-                let row = grid.run_unit(unit, &have)?;
-                let keep_trajectory = !matches!(unit, Unit::Pinn { seed, .. } if *seed != first_seed);
-                if keep_trajectory {
-                    if let Some(rec) = &row.record {
-                        save_trajectory_csv(&traj_dir.join(format!("{id}.csv")), rec)?;
-                    }
-                    if let Some(w) = &row.weights {
-                        write_bytes(&weights_dir.join(format!("{id}.txt")), w.as_bytes())?;
-                    }
+        // Each free thread takes the next unit of the work order (heaviest first), so the longest
+        // units start at once and the short ones fill the end.
+        let run_one = |unit: &Unit| -> Result<String, GridError> {
+            let id = unit.id();
+            let row = grid.run_unit(unit, &have)?;
+            let keep_trajectory = !matches!(unit, Unit::Pinn { seed, .. } if *seed != first_seed);
+            if keep_trajectory {
+                if let Some(rec) = &row.record {
+                    save_trajectory_csv(&traj_dir.join(format!("{id}.csv")), rec)?;
                 }
-                let summary = format!("{}: {}", row.model, row.status);
-                let rec = RunRecord { id: id.clone(), unit: unit.clone(), row };
-                write_bytes(&runs_dir.join(format!("{id}.json")), &json(&rec))?;
-                progress(GridEvent::Done { id: id.clone(), summary });
-                Ok(id)
-            })
-            .collect::<Result<_, GridError>>()?;
+                if let Some(w) = &row.weights {
+                    write_bytes(&weights_dir.join(format!("{id}.txt")), w.as_bytes())?;
+                }
+            }
+            let summary = format!("{}: {}", row.model, row.status);
+            let rec = RunRecord { id: id.clone(), unit: unit.clone(), row };
+            write_bytes(&runs_dir.join(format!("{id}.json")), &json(&rec))?;
+            progress(GridEvent::Done { id: id.clone(), summary });
+            Ok(id)
+        };
+        let next = AtomicUsize::new(0);
+        let failed = AtomicBool::new(false);
+        let done: Mutex<Vec<Result<String, GridError>>> = Mutex::new(Vec::new());
+        rayon::scope(|s| {
+            for _ in 0..opts.jobs.max(1) {
+                s.spawn(|_| {
+                    while !failed.load(Ordering::Relaxed) {
+                        let Some(unit) = todo.get(next.fetch_add(1, Ordering::Relaxed)) else { break };
+                        let r = run_one(unit);
+                        failed.fetch_or(r.is_err(), Ordering::Relaxed);
+                        done.lock().expect("no panic while holding the results").push(r);
+                    }
+                });
+            }
+        });
+        let mut ids = done
+            .into_inner()
+            .expect("no panic while holding the results")
+            .into_iter()
+            .collect::<Result<Vec<String>, GridError>>()?;
         ids.sort();
         Ok(AblateSummary { computed: ids, sweeps: sweep_ids, skipped })
     })
@@ -792,9 +843,38 @@ mod tests {
     fn shards_partition_the_units_and_bad_specs_name_the_range() {
         let s: Shard = "2/3".parse().unwrap();
         assert_eq!(s, Shard { index: 2, count: 3 });
-        let owners: Vec<usize> =
-            (0..7).map(|i| (1..=3).filter(|&k| Shard { index: k, count: 3 }.owns(i)).count()).collect();
-        assert_eq!(owners, [1; 7]);
+        // Every unit in exactly one shard, heaviest first within each, and the shards' work within
+        // one unit's of each other (against the previous round-robin dealing by listing order).
+        let grid = Grid::new(GridConfig::paper(), Vehicle::paper(), &|_| None).unwrap();
+        let all: BTreeSet<String> = grid.units().iter().map(Unit::id).collect();
+        for n in [1, 3, 7, 12] {
+            let shards: Vec<Vec<Unit>> =
+                (1..=n).map(|k| grid.shard_units(Shard { index: k, count: n })).collect();
+            let ids: Vec<String> = shards.iter().flatten().map(Unit::id).collect();
+            assert_eq!(ids.len(), all.len());
+            assert_eq!(ids.iter().cloned().collect::<BTreeSet<_>>(), all, "{n} shards");
+            let work: Vec<f64> = shards.iter().map(|u| u.iter().map(|u| grid.cost(u)).sum()).collect();
+            let heaviest = grid.units().iter().map(|u| grid.cost(u)).fold(0.0, f64::max);
+            let (lo, hi) = work.iter().fold((f64::INFINITY, 0.0f64), |(a, b), &w| (a.min(w), b.max(w)));
+            assert!(hi - lo <= heaviest, "{n} shards: {work:?}");
+            for s in &shards {
+                assert!(s.windows(2).all(|w| grid.cost(&w[0]) >= grid.cost(&w[1])), "heaviest first");
+            }
+            let round_robin = (0..n)
+                .map(|k| {
+                    grid.units()
+                        .iter()
+                        .enumerate()
+                        .filter(|(i, _)| i % n == k)
+                        .map(|(_, u)| grid.cost(u))
+                        .sum::<f64>()
+                })
+                .fold(0.0, f64::max);
+            eprintln!(
+                "{n} shards: longest shard {hi:e} parameter-runs (round robin by listing order: {round_robin:e}), shortest {lo:e}"
+            );
+            assert!(hi <= round_robin);
+        }
         for bad in ["3/2", "0/2", "1", "a/b", "1/0", "-1/2"] {
             let e = bad.parse::<Shard>().unwrap_err().to_string();
             assert!(e.contains("--shard") && e.contains("1 <= i <= n"), "{bad}: {e}");

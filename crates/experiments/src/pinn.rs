@@ -137,6 +137,30 @@ pub struct PlanErrors {
     pub position_max: f64,
     /// Mean absolute roll and pitch error, rad.
     pub attitude_mae: f64,
+    /// How far the plan moves against the reference: the mean distance of the planned position
+    /// from its start over the mean distance of the reference from its start (1: as far, 0: a
+    /// hover plan; 1 for a reference that does not move). Absent in records before it existed.
+    #[serde(default = "unknown_motion")]
+    pub motion_ratio: f64,
+}
+
+fn unknown_motion() -> f64 {
+    f64::NAN
+}
+
+/// The mean distance of `planned` from its first point over that of `reference` (1 when the
+/// reference does not move): 0 for a hover plan, 1 for a plan that moves as far as the reference.
+pub fn motion_ratio(planned: &[[f64; 3]], reference: &[[f64; 3]]) -> f64 {
+    let motion = |p: &[[f64; 3]]| -> f64 {
+        let Some(first) = p.first() else { return 0.0 };
+        p.iter()
+            .map(|x| {
+                ((x[0] - first[0]).powi(2) + (x[1] - first[1]).powi(2) + (x[2] - first[2]).powi(2)).sqrt()
+            })
+            .sum()
+    };
+    let r = motion(reference);
+    if r > 0.0 { motion(planned) / r } else { 1.0 }
 }
 
 /// Evaluates a trained plan every `dt` seconds.
@@ -152,8 +176,11 @@ pub fn plan_errors<F: Scalar>(
     let q = pinn.predict(params, &times);
     let model = FlatModel::of(vehicle);
     let (mut pos, mut pmax, mut att) = (0.0, 0.0f64, 0.0);
+    let (mut planned, mut reference) = (Vec::with_capacity(n), Vec::with_capacity(n));
     for (j, &t) in times.iter().enumerate() {
         let d = desired_at(&model, path, t);
+        planned.push([q[j * 10], q[j * 10 + 1], q[j * 10 + 2]]);
+        reference.push([d[0], d[1], d[2]]);
         for k in 0..3 {
             let e = (q[j * 10 + k] - d[k]).abs();
             pos += e;
@@ -161,7 +188,12 @@ pub fn plan_errors<F: Scalar>(
         }
         att += (q[j * 10 + 3] - d[3]).abs() + (q[j * 10 + 4] - d[4]).abs();
     }
-    PlanErrors { position_mae: pos / (3 * n) as f64, position_max: pmax, attitude_mae: att / (2 * n) as f64 }
+    PlanErrors {
+        position_mae: pos / (3 * n) as f64,
+        position_max: pmax,
+        attitude_mae: att / (2 * n) as f64,
+        motion_ratio: motion_ratio(&planned, &reference),
+    }
 }
 
 /// A trained plan sampled at the controller's ticks: what the PINN controller feeds the cascade.
@@ -280,6 +312,18 @@ impl Controller for PinnController {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn motion_ratio_tells_a_hover_plan_from_a_flight() {
+        let reference: Vec<[f64; 3]> =
+            (0..50).map(|k| [0.1 * k as f64, (0.2 * k as f64).sin(), 1.5]).collect();
+        let hover: Vec<[f64; 3]> = reference.iter().map(|_| [0.0, 0.0, 1.5]).collect();
+        let half: Vec<[f64; 3]> = reference.iter().map(|p| [0.5 * p[0], 0.5 * p[1], 1.5]).collect();
+        assert_eq!(super::motion_ratio(&hover, &reference), 0.0);
+        assert!((super::motion_ratio(&reference, &reference) - 1.0).abs() < 1e-15);
+        assert!((super::motion_ratio(&half, &reference) - 0.5).abs() < 1e-12);
+        assert_eq!(super::motion_ratio(&half, &hover), 1.0, "a reference that does not move");
+    }
+
     use super::*;
     use crate::config::ExperimentConfig;
     use fracgrad::{Adam, AdamConfig};

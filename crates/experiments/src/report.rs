@@ -85,7 +85,13 @@ impl Aggregate {
             }
         }
         diverged_at.sort_unstable();
-        let flown: Vec<_> = runs.iter().filter_map(|r| r.row.metrics.map(|m| (r, m))).collect();
+        // The means are over the runs that trained and flew: a plateau (a hover plan) is counted,
+        // like a divergence, not averaged.
+        let flown: Vec<_> = runs
+            .iter()
+            .filter(|r| r.row.outcome == Outcome::Ok)
+            .filter_map(|r| r.row.metrics.map(|m| (r, m)))
+            .collect();
         let metrics = (!flown.is_empty()).then(|| {
             std::array::from_fn(|k| {
                 std::array::from_fn(|a| {
@@ -125,6 +131,7 @@ impl Aggregate {
                 }
                 Outcome::NoStableRate => format!("{n} no stable lr"),
                 Outcome::FlightFailed => format!("{n} flight failed"),
+                Outcome::Plateau => format!("{n} plateau"),
                 Outcome::Ok => format!("{n} ok"),
             })
             .collect();
@@ -586,6 +593,33 @@ fn sweeps_md(sweeps: &BTreeMap<String, SweepRecord>) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_plateau_is_counted_like_a_divergence_and_kept_out_of_the_means() {
+        use crate::flight::Metrics;
+        use crate::grid::{Cell, Hyper, RunRecord, Unit};
+        use crate::run::{Outcome, RunRow};
+        let cell = Cell {
+            activation: "sigmoid".into(),
+            depth: 6,
+            optimizer: crate::config::RunOptimizer::Sgd,
+            hyper: Hyper::Paper,
+        };
+        let record = |seed: u64, outcome: Outcome, error: f64| {
+            let mut row =
+                RunRow::unflown("PINN (SGD)".into(), outcome, format!("{outcome:?}"), Some(0.1), 1.0);
+            row.metrics = Some(Metrics::from_errors(&[[error; 6]; 4], 0.005));
+            RunRecord { id: format!("s{seed}"), unit: Unit::Pinn { cell: cell.clone(), seed }, row }
+        };
+        let runs =
+            [record(0, Outcome::Ok, 0.01), record(1, Outcome::Ok, 0.03), record(2, Outcome::Plateau, 2.0)];
+        let refs: Vec<&RunRecord> = runs.iter().collect();
+        let agg = Aggregate::of("PINN (SGD)".into(), Some(cell.clone()), 3, &refs);
+        assert_eq!(agg.flown, 2, "the plateau flew but is not averaged");
+        let mae_x = agg.metrics.unwrap()[0][0].mean;
+        assert!((mae_x - 0.02).abs() < 1e-12, "{mae_x}");
+        assert_eq!(agg.status(), "2 ok, 1 plateau");
+    }
 
     #[test]
     fn numbers_keep_four_significant_digits() {

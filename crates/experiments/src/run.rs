@@ -124,7 +124,14 @@ pub enum Outcome {
     NoStableRate,
     /// The flight stopped (a non-finite state).
     FlightFailed,
+    /// Trained without diverging but stuck: its plan moves less than [`PLATEAU_MOTION_RATIO`] of
+    /// the reference's distance (a hover plan). Flown and recorded, but kept out of the means and
+    /// counted like a divergence.
+    Plateau,
 }
+
+/// Below this [`PlanErrors::motion_ratio`] a trained plan is a [`Outcome::Plateau`].
+pub const PLATEAU_MOTION_RATIO: f64 = 0.1;
 
 /// Wall times of a row, s. The only fields of a row that differ between two runs of the same
 /// config.
@@ -184,7 +191,13 @@ impl RunRow {
         matches!(self.outcome, Outcome::Ok | Outcome::FlightFailed)
     }
 
-    fn unflown(model: String, outcome: Outcome, status: String, lr: Option<f64>, train_s: f64) -> Self {
+    pub(crate) fn unflown(
+        model: String,
+        outcome: Outcome,
+        status: String,
+        lr: Option<f64>,
+        train_s: f64,
+    ) -> Self {
         Self {
             model,
             condition: ideal(),
@@ -293,7 +306,7 @@ pub const MAX_SWEEP_RATES: usize = 1000;
 
 /// The parameters of the PINN's network for `hidden` (input: time and its Fourier features, at
 /// most 33; output: the 10 planned quantities), an upper bound used by the size checks.
-fn parameter_bound(hidden: &[usize]) -> f64 {
+pub(crate) fn parameter_bound(hidden: &[usize]) -> f64 {
     let mut sizes = vec![33.0];
     sizes.extend(hidden.iter().map(|&w| w as f64));
     sizes.push(10.0);
@@ -616,6 +629,15 @@ impl Bench<'_> {
             fly_controller_in(&controller, self.vehicle, self.path, self.sim, self.conditions, training.seed);
         let weights = Some(pinn_core::weights::to_text(pinn.mlp(), pinn.head(), &out.params));
         let (outcome, status, metrics, crash, estimation, record) = match flight {
+            Ok(f) if plan_err.motion_ratio < PLATEAU_MOTION_RATIO => {
+                let status = format!(
+                    "plateau: the plan moves {:.1} % of the reference's distance (best loss {:.4e} at epoch {})",
+                    100.0 * plan_err.motion_ratio,
+                    out.best.0,
+                    out.best.1
+                );
+                (Outcome::Plateau, status, Some(f.metrics), f.crash, f.estimation, Some(f.record))
+            }
             Ok(f) => (Outcome::Ok, "ok".to_string(), Some(f.metrics), f.crash, f.estimation, Some(f.record)),
             Err(e) => (Outcome::FlightFailed, format!("the flight stopped: {e}"), None, None, None, None),
         };
