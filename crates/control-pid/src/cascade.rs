@@ -27,7 +27,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::controller::{Controller, ControllerKind, LoopController, LoopState, Setpoint};
 use crate::error::{Checks, ControlError};
-use crate::flatness::{FlatModel, FlatOutput, attitude_from_thrust, flat_state, thrust_vector};
+use crate::flatness::{FlatModel, FlatOutput, attitude_from_thrust, flat_state, limit_tilt, thrust_vector};
 use crate::fopid::{FoPid, FoPidConfig};
 use crate::pid::{AntiWindup, Pid, PidConfig};
 
@@ -397,13 +397,7 @@ impl Cascade {
         f.z += m.mass * m.gravity;
 
         // Tilt limit: shorten the horizontal part so that the angle to e3 stays below the limit.
-        f.z = f.z.max(1e-3 * m.mass * m.gravity);
-        let fh = (f.x * f.x + f.y * f.y).sqrt();
-        if fh > f.z * self.tan_tilt {
-            let k = f.z * self.tan_tilt / fh;
-            f.x *= k;
-            f.y *= k;
-        }
+        limit_tilt(&mut f, self.tan_tilt, 1e-3 * m.mass * m.gravity);
         let r_d = attitude_from_thrust(&f, r.yaw);
         let thrust = f.dot(&rot.column(2)).max(0.0);
 

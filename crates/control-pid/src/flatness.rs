@@ -99,6 +99,18 @@ pub fn attitude_from_thrust(f: &Vector3<f64>, yaw: f64) -> Matrix3<f64> {
     Matrix3::from_columns(&[b1, b2, b3])
 }
 
+/// Limits the angle between a thrust vector `f` and the vertical to `atan(tan_tilt)` by shortening
+/// its horizontal part, after raising its vertical part to at least `min_z` (N).
+pub fn limit_tilt(f: &mut Vector3<f64>, tan_tilt: f64, min_z: f64) {
+    f.z = f.z.max(min_z);
+    let fh = (f.x * f.x + f.y * f.y).sqrt();
+    if fh > f.z * tan_tilt {
+        let k = f.z * tan_tilt / fh;
+        f.x *= k;
+        f.y *= k;
+    }
+}
+
 /// `vee` of a skew matrix (its antisymmetric part).
 fn vee(m: &Matrix3<f64>) -> Vector3<f64> {
     0.5 * Vector3::new(m[(2, 1)] - m[(1, 2)], m[(0, 2)] - m[(2, 0)], m[(1, 0)] - m[(0, 1)])

@@ -92,6 +92,7 @@ use crate::error::{Checks, ControlError};
 use crate::flatness::{FlatModel, FlatOutput, attitude_from_thrust, flat_state};
 use crate::riccati::lqr_gain;
 use crate::saturation::mix_prioritised;
+use crate::se3::attitude_error;
 
 /// Error states with the integral (the largest model).
 const N_MAX: usize = 15;
@@ -351,7 +352,7 @@ impl Controller for Lqr {
         }
         let e_v = heading.tr_mul(&(block(x, idx::VEL) - r.velocity));
         let e = r_ref.tr_mul(&rot);
-        let xi = 0.5 * Vector3::new(e[(2, 1)] - e[(1, 2)], e[(0, 2)] - e[(2, 0)], e[(1, 0)] - e[(0, 1)]);
+        let xi = attitude_error(&rot, &r_ref);
         let rate_sp = e.tr_mul(&omega_ref);
         let e_w = omega - rate_sp;
         let previous = s.integral;

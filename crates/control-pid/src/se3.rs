@@ -32,7 +32,7 @@ use serde::{Deserialize, Serialize};
 use crate::cascade::CascadeCommand;
 use crate::controller::{Controller, ControllerKind};
 use crate::error::{Checks, ControlError};
-use crate::flatness::{FlatModel, FlatOutput, attitude_from_thrust, flat_state};
+use crate::flatness::{FlatModel, FlatOutput, attitude_from_thrust, flat_state, limit_tilt};
 use crate::saturation::mix_prioritised;
 
 /// The translational gains as written (per unit mass: m/s^2 per m, per m/s, per m s).
@@ -241,14 +241,8 @@ impl Controller for Geometric {
             f += m.mass * r.acceleration + m.drag.component_mul(&r.velocity.abs()).component_mul(&r.velocity);
         }
 
-        // Tilt limit: shorten the horizontal part (as the cascade does), then the desired attitude.
-        f.z = f.z.max(1e-3 * m.mass * m.gravity);
-        let fh = (f.x * f.x + f.y * f.y).sqrt();
-        if fh > f.z * self.tan_tilt {
-            let k = f.z * self.tan_tilt / fh;
-            f.x *= k;
-            f.y *= k;
-        }
+        // Tilt limit (as the cascade's), then the desired attitude.
+        limit_tilt(&mut f, self.tan_tilt, 1e-3 * m.mass * m.gravity);
         let r_d = attitude_from_thrust(&f, r.yaw);
         let thrust = f.dot(&rot.column(2)).max(0.0);
 
