@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand, ValueEnum};
-use experiments::replay::{parse_rotor_csv, replay, save_trajectory_csv};
+use experiments::replay::{parse_rotor_csv, save_replay_csv, save_trajectory_csv};
 use experiments::store::{slug, write_bytes};
 use quad_dynamics::params::PAPER_VEHICLE_TOML;
 use quad_dynamics::state::idx;
@@ -273,13 +273,15 @@ fn simulate(args: SimulateArgs) -> Result<()> {
     opts.validate().context("simulation options (--tick-hz, --substep-s, --duration, --latency-s)")?;
 
     let start = Instant::now();
-    let traj = replay(&vehicle, &schedule, &integrator, &opts).context("simulation stopped")?;
+    // The CSV is written while the plant flies (a second thread formats finished rows).
+    let traj = save_replay_csv(&args.out, &vehicle, &schedule, &integrator, &opts).map_err(|e| match e {
+        experiments::ExperimentError::Dynamics(_) => anyhow::Error::new(e).context("simulation stopped"),
+        e => e.into(),
+    })?;
     let wall = start.elapsed().as_secs_f64();
-
-    save_trajectory_csv(&args.out, &traj)?;
     let last = traj.samples.last().expect("a flight has at least its initial sample");
     eprintln!(
-        "simulated {:.3} s ({} ticks, {} plant evaluations) in {:.3} s; final position ({:.4}, {:.4}, {:.4}) m, attitude ({:.4}, {:.4}, {:.4}) rad",
+        "simulated {:.3} s ({} ticks, {} plant evaluations) and wrote its CSV in {:.3} s; final position ({:.4}, {:.4}, {:.4}) m, attitude ({:.4}, {:.4}, {:.4}) rad",
         last.t,
         traj.samples.len() - 1,
         traj.stats.evaluations,
