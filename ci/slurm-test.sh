@@ -3,7 +3,8 @@
 # this machine, and checks that they give what the same grid and study give without Slurm.
 #
 #   1. installs Slurm and munge from Debian's packages (skipped when installed),
-#   2. builds xtask and quadpinn (cargo build --release --locked -p xtask -p quadpinn),
+#   2. builds xtask and quadpinn as `cargo test --workspace --release` does (a no-op after ci/test's
+#      tests: with the dev-dependencies' features a plain `cargo build` would rebuild them),
 #   3. starts munged, slurmctld and slurmd (localhost, this machine's CPUs) in a scratch directory,
 #   4. extracts ablate.sbatch, report.sbatch and robust.sbatch (and the tiny grid's submission
 #      commands) from docs/cluster.md, so that the page is what is tested,
@@ -138,7 +139,9 @@ phase_start "build (cargo)"
 WORK=$(mktemp -d /tmp/quadpinn-slurm.XXXXXX)
 chmod 755 "$WORK" # munged wants every directory above its socket searchable by all
 mkdir -p "$WORK/bin" "$WORK/log"
-(cd "$REPO" && cargo build --release --locked -p xtask -p quadpinn) || die "cargo build failed"
+# The binaries of `cargo test --workspace --release` (target/release/{xtask,quadpinn}, built for the
+# integration tests): after ci/test's tests nothing is left to build.
+(cd "$REPO" && cargo test --workspace --release --locked --no-run) || die "cargo build failed"
 TARGET=${CARGO_TARGET_DIR:-$REPO/target}
 cp "$TARGET/release/xtask" "$TARGET/release/quadpinn" "$WORK/bin/"
 say "binaries copied to $WORK/bin"
