@@ -326,7 +326,7 @@ fn fly(args: FlyArgs) -> Result<()> {
     let conditions = fly_conditions(&args, &cfg, &opts, &vehicle)
         .with_context(|| format!("the flight's conditions (options and {cfg_name} [conditions])"))?;
     let start = Instant::now();
-    let name = controller.raw().name().to_string();
+    let name = controller.name().to_string();
     let flight = match &args.pinn_weights {
         None => experiments::flight::fly_in(&controller, &vehicle, &path, &opts, &conditions, args.seed),
         Some(file) => {
@@ -451,7 +451,6 @@ fn run_main(args: RunArgs) -> Result<()> {
     let read = |name: &str| if name.ends_with(".toml") { std::fs::read_to_string(name).ok() } else { None };
     // Every check before any work starts.
     prepare(&cfg, &vehicle, &read).with_context(|| format!("experiment config {cfg_name}"))?;
-    cfg.sim.options().validate().with_context(|| format!("experiment config {cfg_name}, [sim]"))?;
     let revision = git_revision();
     let started =
         std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
@@ -632,17 +631,12 @@ fn tune(args: TuneArgs) -> Result<()> {
         KnobSet::GainsAndFilters => gain_knobs().into_iter().chain(filter_knobs()).collect(),
         KnobSet::All => gain_knobs().into_iter().chain(filter_knobs()).chain(order_knobs()).collect(),
     };
-    let knob_name = match args.knobs {
-        KnobSet::Gains => "gains",
-        KnobSet::Orders => "orders",
-        KnobSet::GainsAndOrders => "gains-and-orders",
-        KnobSet::GainsAndFilters => "gains-and-filters",
-        KnobSet::All => "all",
-    };
+    let knob_name = args.knobs.to_possible_value().expect("no skipped knob sets");
+    let knob_name = knob_name.get_name();
     if !matches!(start, RawController::Cascade(_)) && !matches!(args.knobs, KnobSet::Gains) {
         bail!(
-            "`--knobs {knob_name}`: a `{:?}` controller file has no loops, filters or orders; use `--knobs gains` (its gains or weights)",
-            start.kind()
+            "`--knobs {knob_name}`: a `{}` controller file has no loops, filters or orders; use `--knobs gains` (its gains or weights)",
+            start.kind().as_str()
         );
     }
     let realistic = if args.realistic {
@@ -680,7 +674,7 @@ fn tune(args: TuneArgs) -> Result<()> {
                 .map(RawController::Se3)
         }
         RawController::Lqr(r) => {
-            tune_in(r, &lqr_knobs(), &vehicle, &path, &opts, world, evals, &mut progress)?
+            tune_in(r, &lqr_knobs(r), &vehicle, &path, &opts, world, evals, &mut progress)?
                 .map(RawController::Lqr)
         }
     };

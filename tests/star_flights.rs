@@ -2,20 +2,15 @@
 //! asks for, robustness, FOPID at lambda = mu = 1 flying exactly as PID, and the SE(3) and LQR
 //! controllers in the ideal world and on the EKF's estimate.
 
-use control_pid::{AnyController, Cascade};
+use control_pid::AnyController;
 use experiments::conditions::Conditions;
 use experiments::config::ExperimentConfig;
-use experiments::flight::{Flight, Perturbation, fly, fly_in};
+use experiments::flight::{Flight, Perturbation, fly_in};
 use experiments::trajectory::Path;
 use quad_dynamics::Vehicle;
 
 fn flight(controller: &str, p: Perturbation) -> Flight {
-    let vehicle = Vehicle::paper();
-    let cfg = ExperimentConfig::star();
-    let path = Path::new(&cfg.trajectory).unwrap();
-    let opts = cfg.sim.options();
-    let cascade = Cascade::from_toml(controller, &vehicle, 1.0 / opts.tick_hz).unwrap();
-    fly(&cascade, &vehicle, &path, &opts, p).unwrap()
+    flight_in(controller, &p.into(), 0)
 }
 
 const REFERENCE: &str = include_str!("../configs/controllers/pid-reference.toml");
@@ -77,7 +72,7 @@ fn tuned_fopid_meets_the_pid_targets() {
     assert!(mae(&f, 0) <= 2e-2 && mae(&f, 3) <= 1.5e-2, "{:?}", f.metrics);
 }
 
-/// A flight of any controller file (SE(3), LQR or a cascade) under `conditions` with `seed`.
+/// A flight of any controller file (a cascade, SE(3) or LQR) under `conditions` with `seed`.
 fn flight_in(controller: &str, conditions: &Conditions, seed: u64) -> Flight {
     let vehicle = Vehicle::paper();
     let cfg = ExperimentConfig::star();
@@ -95,8 +90,9 @@ const LQR_REALISTIC: &str = include_str!("../configs/controllers/lqr-realistic.t
 #[test]
 fn tuned_se3_and_lqr_fly_the_star_within_their_bounds() {
     // docs/controllers.md: nominal x, y MAE 0.24 mm (SE(3)) and 0.48 mm (LQR), roll and pitch
-    // 0.9-1.0 mrad; with 2 ms and 1.5x slower motors the attitude errors grow most (SE(3) roll
-    // 7.9 mrad).
+    // 0.9-1.0 mrad; with 2 ms and 1.5x slower motors the attitude errors grow most (SE(3) roll 7.9
+    // mrad: `quadpinn fly --controller configs/controllers/se3-tuned.toml --latency-s 0.002
+    // --motor-slowdown 1.5`).
     for (name, file, pos) in [("se3-tuned", SE3, 1e-3), ("lqr-tuned", LQR, 1.5e-3)] {
         for (p, att) in [(Perturbation::default(), 2e-3), (Perturbation::ROBUSTNESS, 1.2e-2)] {
             let f = flight_in(file, &p.into(), 0);
@@ -112,7 +108,8 @@ fn tuned_se3_and_lqr_fly_the_star_within_their_bounds() {
 fn realistic_se3_and_lqr_fly_on_the_ekf_estimate_within_their_bounds() {
     // The star config's [conditions] (motion capture + IMU into the EKF, light Dryden turbulence),
     // seeds 2 and 3 (the tuning flew 0 and 1): measured x, y MAE 1.0-1.8 cm, roll and pitch
-    // 26-42 mrad (pidff-realistic: 1.6-2.6 cm, 28-41 mrad). docs/robustness.md has 20 seeds.
+    // 26-42 mrad (pidff-realistic: 1.6-2.6 cm, 28-41 mrad) with `quadpinn fly --controller FILE
+    // --config-conditions --seed 2` (and 3). docs/robustness.md has 20 seeds.
     let vehicle = Vehicle::paper();
     let cfg = ExperimentConfig::star();
     let world = Conditions::new(cfg.conditions.clone(), &cfg.sim.options(), &vehicle).unwrap();

@@ -136,6 +136,15 @@ impl AnyController {
         }
     }
 
+    /// The `name` of its file.
+    pub fn name(&self) -> &str {
+        match self {
+            Self::Cascade(c) => &c.raw().name,
+            Self::Se3(c) => &c.raw().name,
+            Self::Lqr(c) => &c.raw().name,
+        }
+    }
+
     /// Whether it adds the flatness feedforward of the reference.
     pub fn feedforward(&self) -> bool {
         match self {

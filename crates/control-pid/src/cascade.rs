@@ -257,7 +257,9 @@ pub struct Feedforward {
 pub struct CascadeCommand {
     /// Rotor speed commands, rad/s.
     pub rotor_speeds: [f64; 4],
-    /// Whether the mixer clamped any rotor.
+    /// Whether the command is saturated: the mixer clamped a rotor (the cascade), or the
+    /// prioritised allocation changed the asked wrench ([`crate::mix_prioritised`]: the SE(3) and
+    /// LQR controllers), yaw scaled down included.
     pub clipped: bool,
     /// Collective thrust asked of the mixer, N.
     pub thrust: f64,

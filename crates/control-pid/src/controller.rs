@@ -49,6 +49,15 @@ pub enum ControllerKind {
 }
 
 impl ControllerKind {
+    /// The file's `controller` value.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Self::Cascade => "cascade",
+            Self::Se3 => "se3",
+            Self::Lqr => "lqr",
+        }
+    }
+
     /// Whether this is the default kind (kept out of written cascade files).
     pub fn is_cascade(&self) -> bool {
         *self == Self::Cascade

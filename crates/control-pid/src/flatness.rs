@@ -112,7 +112,7 @@ pub fn limit_tilt(f: &mut Vector3<f64>, tan_tilt: f64, min_z: f64) {
 }
 
 /// `vee` of a skew matrix (its antisymmetric part).
-fn vee(m: &Matrix3<f64>) -> Vector3<f64> {
+pub(crate) fn vee(m: &Matrix3<f64>) -> Vector3<f64> {
     0.5 * Vector3::new(m[(2, 1)] - m[(1, 2)], m[(0, 2)] - m[(2, 0)], m[(1, 0)] - m[(0, 1)])
 }
 

@@ -160,14 +160,6 @@ impl RawLqr {
     }
 }
 
-fn kind_name(k: ControllerKind) -> &'static str {
-    match k {
-        ControllerKind::Cascade => "cascade",
-        ControllerKind::Se3 => "se3",
-        ControllerKind::Lqr => "lqr",
-    }
-}
-
 /// The validated LQR for one vehicle and tick rate.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Lqr {
@@ -209,7 +201,7 @@ impl Lqr {
     pub fn new(raw: RawLqr, vehicle: &Vehicle, dt_s: f64) -> Result<Self, ControlError> {
         let mut c = Checks::default();
         c.positive("dt_s", dt_s);
-        c.check(raw.controller == ControllerKind::Lqr, "controller", kind_name(raw.controller), "\"lqr\"");
+        c.check(raw.controller == ControllerKind::Lqr, "controller", raw.controller.as_str(), "\"lqr\"");
         let w = &raw.weights;
         for (field, arr) in [
             ("position", &w.position),
@@ -298,11 +290,6 @@ impl Lqr {
     /// The file this controller was built from.
     pub fn raw(&self) -> &RawLqr {
         &self.raw
-    }
-
-    /// Tick period, s.
-    pub fn dt_s(&self) -> f64 {
-        self.dt_s
     }
 
     /// Whether the flatness feedforward is on.

@@ -29,7 +29,7 @@
 //!
 //! ```text
 //!   [ W12     ]         [ W11 + I ]
-//!   [         ] P  =  - [         ]       (2n x n, consistent; solved in least squares by SVD)
+//!   [         ] P  =  - [         ]       (2n x n, consistent; least squares by Householder QR)
 //!   [ W22 + I ]         [ W21     ]
 //! ```
 //! No eigenvectors (ill-conditioned for clustered eigenvalues) and no ordered Schur form are needed:

@@ -32,7 +32,7 @@ use serde::{Deserialize, Serialize};
 use crate::cascade::CascadeCommand;
 use crate::controller::{Controller, ControllerKind};
 use crate::error::{Checks, ControlError};
-use crate::flatness::{FlatModel, FlatOutput, attitude_from_thrust, flat_state, limit_tilt};
+use crate::flatness::{FlatModel, FlatOutput, attitude_from_thrust, flat_state, limit_tilt, vee};
 use crate::saturation::mix_prioritised;
 
 /// The translational gains as written (per unit mass: m/s^2 per m, per m/s, per m s).
@@ -136,8 +136,7 @@ pub struct Se3State {
 /// The attitude error `e_R = vee(R_d^T R - R^T R_d) / 2` of `R` to `R_d` (turned by `theta`
 /// about the unit axis `a`: `e_R = sin(theta) a`).
 pub fn attitude_error(r: &Matrix3<f64>, r_d: &Matrix3<f64>) -> Vector3<f64> {
-    let m = r_d.transpose() * r;
-    0.5 * Vector3::new(m[(2, 1)] - m[(1, 2)], m[(0, 2)] - m[(2, 0)], m[(1, 0)] - m[(0, 1)])
+    vee(&(r_d.transpose() * r))
 }
 
 /// The configuration error `Psi = tr(I - R_d^T R) / 2` in [0, 2] (0: aligned, 2: turned by pi).
@@ -150,12 +149,7 @@ impl Geometric {
     pub fn new(raw: RawGeometric, vehicle: &Vehicle, dt_s: f64) -> Result<Self, ControlError> {
         let mut c = Checks::default();
         c.positive("dt_s", dt_s);
-        c.check(
-            raw.controller == ControllerKind::Se3,
-            "controller",
-            format!("{:?}", raw.controller),
-            "\"se3\"",
-        );
+        c.check(raw.controller == ControllerKind::Se3, "controller", raw.controller.as_str(), "\"se3\"");
         let p = &raw.position;
         for (field, arr) in [("kp", &p.kp), ("kv", &p.kv), ("ki", &p.ki)] {
             for (i, v) in arr.iter().enumerate() {
@@ -195,11 +189,6 @@ impl Geometric {
     /// The file this controller was built from.
     pub fn raw(&self) -> &RawGeometric {
         &self.raw
-    }
-
-    /// Tick period, s.
-    pub fn dt_s(&self) -> f64 {
-        self.dt_s
     }
 
     /// Whether the flatness feedforward is on.

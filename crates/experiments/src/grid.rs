@@ -29,8 +29,6 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path as FsPath, PathBuf};
-use std::sync::Mutex;
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
 use pinn_core::{Activation, Schedule};
 use quad_dynamics::{SimOptions, Vehicle};
@@ -41,7 +39,10 @@ use crate::conditions::ConditionsConfig;
 use crate::config::{ExperimentConfig, RunConfig, RunOptimizer, SimConfig};
 use crate::pinn::PinnOptions;
 use crate::replay::save_trajectory_csv;
-use crate::run::{Bench, Prepared, RunError, RunRow, SweepSettings, Training, no_stable_rate, prepare};
+use crate::run::{
+    Bench, MAX_DEPTH, MAX_WIDTH, Prepared, RunError, RunRow, SweepSettings, Training, check_training_size,
+    no_stable_rate, prepare,
+};
 use crate::store::{ReadError, json, json_files, read_json, slug, write_bytes};
 use crate::trajectory::TrajectoryConfig;
 
@@ -458,17 +459,15 @@ impl Grid {
         positive("seeds", g.seeds)?;
         // Each cell's training within the machine's means, and the grid within a count of units
         // that a directory of records and one report can hold.
+        if g.width > MAX_WIDTH || g.depths.iter().any(|&d| d > MAX_DEPTH) {
+            return Err(GridError::invalid(
+                "grid.width and grid.depths".into(),
+                format!("width {} x depths {:?}", g.width, g.depths),
+                format!("1 to {MAX_DEPTH} layers, each of 1 to {MAX_WIDTH} neurons"),
+            ));
+        }
         for &depth in &g.depths {
-            crate::run::check_training_size(cfg.run.epochs, cfg.run.points, &vec![g.width; depth]).map_err(
-                |e| match e {
-                    RunError::InvalidRun { name: "hidden", value, expected } => GridError::invalid(
-                        "grid.width and grid.depths".into(),
-                        format!("width {} x {depth} layers ({value})", g.width),
-                        expected,
-                    ),
-                    other => other.into(),
-                },
-            )?;
+            check_training_size(cfg.run.epochs, cfg.run.points, &vec![g.width; depth])?;
         }
         let units = cfg.run.controllers.len() as f64
             + (g.activations.len() * g.depths.len() * g.hyper.len() * g.optimizers.len()) as f64
@@ -487,9 +486,8 @@ impl Grid {
                 "a finite learning rate > 0".into(),
             ));
         }
-        let prepared = prepare(&cfg.experiment(), &vehicle, read)?;
+        let prepared = prepare(&cfg.experiment(), &vehicle, read)?; // validates [sim] too
         let sim = cfg.sim.options();
-        sim.validate()?;
         Ok(Self { cfg, vehicle, prepared, sim, activations })
     }
 
@@ -533,8 +531,13 @@ impl Grid {
     /// Every unit, heaviest first (ties in [`Grid::units`] order): the order in which the pool
     /// starts them and the shards are dealt.
     pub fn work_order(&self) -> Vec<Unit> {
-        let mut units = self.units();
-        units.sort_by(|a, b| self.cost(b).total_cmp(&self.cost(a)));
+        self.weighted_order().into_iter().map(|(_, u)| u).collect()
+    }
+
+    /// [`Grid::work_order`] with each unit's [`Grid::cost`], computed once.
+    fn weighted_order(&self) -> Vec<(f64, Unit)> {
+        let mut units: Vec<(f64, Unit)> = self.units().into_iter().map(|u| (self.cost(&u), u)).collect();
+        units.sort_by(|a, b| b.0.total_cmp(&a.0)); // stable: ties keep the listing order
         units
     }
 
@@ -543,10 +546,10 @@ impl Grid {
     pub fn shard_units(&self, shard: Shard) -> Vec<Unit> {
         let mut load = vec![0.0f64; shard.count];
         let mut mine = Vec::new();
-        for unit in self.work_order() {
+        for (cost, unit) in self.weighted_order() {
             let k =
                 (0..shard.count).min_by(|&a, &b| load[a].total_cmp(&load[b])).expect("at least one shard");
-            load[k] += self.cost(&unit);
+            load[k] += cost;
             if k + 1 == shard.index {
                 mine.push(unit);
             }
@@ -783,26 +786,8 @@ pub fn ablate(
             progress(GridEvent::Done { id: id.clone(), summary });
             Ok(id)
         };
-        let next = AtomicUsize::new(0);
-        let failed = AtomicBool::new(false);
-        let done: Mutex<Vec<Result<String, GridError>>> = Mutex::new(Vec::new());
-        rayon::scope(|s| {
-            for _ in 0..opts.jobs.max(1) {
-                s.spawn(|_| {
-                    while !failed.load(Ordering::Relaxed) {
-                        let Some(unit) = todo.get(next.fetch_add(1, Ordering::Relaxed)) else { break };
-                        let r = run_one(unit);
-                        failed.fetch_or(r.is_err(), Ordering::Relaxed);
-                        done.lock().expect("no panic while holding the results").push(r);
-                    }
-                });
-            }
-        });
-        let mut ids = done
-            .into_inner()
-            .expect("no panic while holding the results")
-            .into_iter()
-            .collect::<Result<Vec<String>, GridError>>()?;
+        // par_bridge hands the units out in order to whichever thread is free: heaviest first.
+        let mut ids = todo.iter().par_bridge().map(run_one).collect::<Result<Vec<String>, GridError>>()?;
         ids.sort();
         Ok(AblateSummary { computed: ids, sweeps: sweep_ids, skipped })
     })

@@ -59,7 +59,7 @@ pub enum RunError {
     },
     /// The PINN controller's cascade file is of another kind.
     #[error(
-        "controller `{name}` is a `{kind:?}` controller: the PINN controller closes a cascade (a PID, FOPID or PID+FF file)"
+        "controller `{name}` is a `{}` controller: the PINN controller closes a cascade (a PID, FOPID or PID+FF file)", kind.as_str()
     )]
     NotACascade {
         /// Its name.
@@ -186,9 +186,9 @@ fn ideal() -> String {
 }
 
 impl RunRow {
-    /// Whether a PINN row trained to the end (its flight may still have failed).
+    /// Whether a PINN row trained to the end, plateau included (its flight may still have failed).
     pub fn trained(&self) -> bool {
-        matches!(self.outcome, Outcome::Ok | Outcome::FlightFailed)
+        matches!(self.outcome, Outcome::Ok | Outcome::FlightFailed | Outcome::Plateau)
     }
 
     pub(crate) fn unflown(
@@ -295,7 +295,8 @@ pub const MAX_WIDTH: usize = 8192;
 /// The most hidden layers.
 pub const MAX_DEPTH: usize = 64;
 /// The most memory one training's network, buffers and optimizer state may take, bytes (a third of
-/// the 24 GiB development machine: two trainings side by side and the rest of the process fit).
+/// the 24 GiB development machine: two trainings at their limit side by side, one per core, and the
+/// rest of the process fit; more parallel trainings, as `--jobs` gives, must stay smaller).
 pub const MAX_TRAINING_BYTES: f64 = 8.0 * (1u64 << 30) as f64;
 /// The most work of one training, in `epochs x points x parameters`: about three days on one core
 /// at the speed of `quadpinn run` here (256 points x 10,000 epochs x the 88,202 parameters bounded
@@ -354,7 +355,7 @@ pub fn check_training_size(epochs: usize, points: usize, hidden: &[usize]) -> Re
             "epochs",
             epochs.to_string(),
             format!(
-                "epochs x points x parameters at most {MAX_TRAINING_WORK:e} (about two days on one core): {epochs} x {points} x {params} = {work:.2e}; at most {} epochs at these points and network",
+                "epochs x points x parameters at most {MAX_TRAINING_WORK:e} (about three days on one core): {epochs} x {points} x {params} = {work:.2e}; at most {} epochs at these points and network",
                 (MAX_TRAINING_WORK / (points as f64 * params)).floor()
             ),
         );
@@ -387,9 +388,6 @@ pub fn prepare(
         Err(RunError::InvalidRun { name, value, expected: expected.to_string() })
     };
     check_training_size(r.epochs, r.points, &r.hidden)?;
-    if r.sweep_epochs > MAX_EPOCHS {
-        return bad("sweep_epochs", r.sweep_epochs.to_string(), &format!("at most {MAX_EPOCHS}"));
-    }
     if !(r.adam_lr.is_finite() && r.adam_lr > 0.0) {
         return bad("adam_lr", r.adam_lr.to_string(), "a finite learning rate > 0");
     }
@@ -415,8 +413,8 @@ pub fn prepare(
             ),
         );
     }
-    if r.sweep_epochs == 0 {
-        return bad("sweep_epochs", "0".into(), "at least 1");
+    if !(1..=MAX_EPOCHS).contains(&r.sweep_epochs) {
+        return bad("sweep_epochs", r.sweep_epochs.to_string(), &format!("1 to {MAX_EPOCHS}"));
     }
     let path = Path::new(&cfg.trajectory)?;
     // The rates against the flight's real length, before any work.
@@ -775,7 +773,7 @@ pub fn markdown(rows: &[RunRow]) -> String {
         )
     };
     let status = |r: &RunRow| match &r.crash {
-        Some(c) if r.status == "ok" => format!("crashed ({:?}) at {:.2} s", c.reason, c.t_s),
+        Some(c) if r.outcome == Outcome::Ok => format!("crashed ({:?}) at {:.2} s", c.reason, c.t_s),
         Some(c) => format!("{}; crashed ({:?}) at {:.2} s", r.status, c.reason, c.t_s),
         None => r.status.clone(),
     };

@@ -183,11 +183,11 @@ pub fn se3_knobs() -> Vec<Knob<RawGeometric>> {
     ]
 }
 
-/// The weights of the LQR (x and y moved together; roll and pitch together; the integral
-/// weights only when the file has them).
-pub fn lqr_knobs() -> Vec<Knob<RawLqr>> {
+/// The weights of the LQR of `start` (x and y moved together; roll and pitch together; the
+/// integral weights only when the file has them: a search never turns an LQR into an LQI).
+pub fn lqr_knobs(start: &RawLqr) -> Vec<Knob<RawLqr>> {
     use KnobKind::Gain;
-    vec![
+    let mut knobs = vec![
         knob!(RawLqr, "weights.position[x,y]", Gain, 400.0, |c| c.weights.position, [0, 1]),
         knob!(RawLqr, "weights.position[z]", Gain, 400.0, |c| c.weights.position, [2]),
         knob!(RawLqr, "weights.velocity[x,y]", Gain, 25.0, |c| c.weights.velocity, [0, 1]),
@@ -205,6 +205,11 @@ pub fn lqr_knobs() -> Vec<Knob<RawLqr>> {
         },
         knob!(RawLqr, "weights.torque[x,y]", Gain, 100.0, |c| c.weights.torque, [0, 1]),
         knob!(RawLqr, "weights.torque[z]", Gain, 100.0, |c| c.weights.torque, [2]),
+    ];
+    if start.weights.integral.is_none() {
+        return knobs;
+    }
+    knobs.extend::<[Knob<RawLqr>; 2]>([
         Knob {
             name: "weights.integral[x,y]",
             kind: Gain,
@@ -219,7 +224,8 @@ pub fn lqr_knobs() -> Vec<Knob<RawLqr>> {
             get: |c| c.weights.integral.map_or(0.0, |v| v[2]),
             set: |c, x| set_triple(&mut c.weights.integral, &[2], x, x),
         },
-    ]
+    ]);
+    knobs
 }
 
 /// Sets entries `idx` of an optional triple to `x` (an absent triple starts as `[absent; 3]`).
@@ -464,17 +470,24 @@ mod tests {
             panic!("an lqr file")
         };
         let start = raw.clone();
-        for k in lqr_knobs() {
+        for k in lqr_knobs(&start) {
             let v = (k.get)(&raw);
             (k.set)(&mut raw, 2.0 * v);
             assert_eq!((k.get)(&raw), 2.0 * v, "{}", k.name);
         }
         assert_eq!(raw.weights.thrust, 2.0 * start.weights.thrust);
-        // A short search from each start never ends worse than it began.
+        // Without integral weights there is no integral knob (an LQR stays an LQR).
+        let plain = RawLqr {
+            weights: control_pid::lqr::RawLqrWeights { integral: None, ..start.weights.clone() },
+            ..start.clone()
+        };
+        assert_eq!(lqr_knobs(&plain).len() + 2, lqr_knobs(&start).len());
+        assert!(lqr_knobs(&plain).iter().all(|k| !k.name.contains("integral")));
+        // A short search from the LQR start never ends worse than it began.
         let cfg = ExperimentConfig::star();
         let path = Path::new(&cfg.trajectory).unwrap();
         let opts = cfg.sim.options();
-        let r = tune(&start, &lqr_knobs(), &Vehicle::paper(), &path, &opts, 4, |_, _, _| {}).unwrap();
+        let r = tune(&start, &lqr_knobs(&start), &Vehicle::paper(), &path, &opts, 4, |_, _, _| {}).unwrap();
         assert!(r.evaluation.cost <= r.start_cost && r.evaluations == 4);
     }
 }

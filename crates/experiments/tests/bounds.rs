@@ -6,7 +6,7 @@
 use experiments::config::{ExperimentConfig, STAR_TOML};
 use experiments::flight::{Perturbation, fly};
 use experiments::grid::{ABLATION_TOML, Grid, GridConfig};
-use experiments::run::{MAX_EPOCHS, MAX_POINTS, MAX_TRAINING_WORK, RunError, check_training_size, prepare};
+use experiments::run::{MAX_EPOCHS, MAX_POINTS, RunError, check_training_size, prepare};
 use proptest::prelude::*;
 use quad_dynamics::Vehicle;
 
@@ -92,18 +92,18 @@ proptest! {
                 prop_assert!(named, "{section}.{key} = {v}: the error does not name the field: {message}");
             }
             Ok((cfg, prepared)) => {
-                // Accepted: the sizes are within the bounds (prepare checked them) ...
-                let r = &cfg.run;
-                prop_assert!(r.epochs <= MAX_EPOCHS && r.points <= MAX_POINTS);
-                prop_assert!((r.epochs as f64) * (r.points as f64) <= MAX_TRAINING_WORK);
-                // ... and a flight small enough to fly here finishes, crashed or not, but never
-                // aborts the process or stops with an error other than a non-finite state.
+                // Accepted: a flight small enough to fly here finishes, to the trajectory's end,
+                // crashed or not, and never aborts the process or stops with an error other than a
+                // non-finite state.
                 let opts = cfg.sim.options();
                 let duration = prepared.path.duration();
                 if duration * opts.tick_hz <= 20_000.0 && duration / opts.substep_s <= 200_000.0 {
                     let (_, c) = &prepared.baselines[0];
                     match fly(c, &vehicle, &prepared.path, &opts, Perturbation::default()) {
-                        Ok(f) => prop_assert!(!f.record.samples.is_empty()),
+                        Ok(f) => {
+                            let end = f.record.samples.last().expect("the first state is recorded").t;
+                            prop_assert!((end - duration).abs() <= 1.0 / opts.tick_hz, "{section}.{key} = {v}: ended at {end} of {duration} s");
+                        }
                         Err(e) => prop_assert!(e.to_string().contains("non-finite"), "{section}.{key} = {v}: {e}"),
                     }
                 }
@@ -129,6 +129,11 @@ fn training_sizes_beyond_the_machine_are_refused_with_the_field_and_the_limit() 
         assert!(msg.contains(field) && msg.contains(limit), "{msg}");
     }
     check_training_size(10_000, 256, &[128; 6]).expect("the paper's size");
+    // At the edges: the limits themselves pass (on a tiny network), one beyond does not.
+    check_training_size(MAX_EPOCHS, 2, &[1]).expect("MAX_EPOCHS");
+    check_training_size(1, MAX_POINTS, &[1]).expect("MAX_POINTS");
+    assert!(check_training_size(MAX_EPOCHS + 1, 2, &[1]).is_err());
+    assert!(check_training_size(1, MAX_POINTS + 1, &[1]).is_err());
 }
 
 #[test]

@@ -344,7 +344,6 @@ impl Study {
             pinn_cascades.push((name, cascade));
         }
         let sim = config.sim.options();
-        sim.validate()?;
         let mut conditions: Vec<StudyCondition> = Vec::new();
         let mut add = |name: String, sweep, cfg: ConditionsConfig| -> Result<(), StudyError> {
             if conditions.iter().any(|c| c.name == name) {
