@@ -158,6 +158,7 @@ hidden = [12, 12]
 sweep_lr = [1e-6, 1e-4]
 sweep_per_decade = 1
 sweep_epochs = 10
+lbfgs_iters = 20
 
 [conditions]
 name = "indoor-ekf-light"
@@ -175,7 +176,8 @@ fn run_writes_tables_config_and_trajectories() {
     let o = quadpinn(&["run", cfg.to_str().unwrap(), "--out-dir", out.to_str().unwrap()]);
     assert!(o.status.success(), "{}", stderr(&o));
     let table = String::from_utf8_lossy(&o.stdout);
-    for model in ["PID (pid-tuned)", "PID+FF (pidff-tuned)", "PINN (Adam)", "PINN (GLFGD)"] {
+    for model in ["PID (pid-tuned)", "PID+FF (pidff-tuned)", "PINN (Adam + L-BFGS)", "PINN (GLFGD + L-BFGS)"]
+    {
         assert!(table.contains(model), "{model} missing from:\n{table}");
         // Every controller flies in the ideal world and in the realistic conditions.
         for world in ["ideal", "indoor-ekf-light"] {
@@ -186,8 +188,9 @@ fn run_writes_tables_config_and_trajectories() {
         }
     }
     assert!(table.contains("### Rotors and estimate"), "{table}");
-    // The two trainings go side by side; without a terminal each logs plain lines.
-    for line in ["Adam: epoch 60/60, loss", "GLFGD: epoch 60/60, loss"] {
+    // The two trainings go side by side; without a terminal each logs plain lines (60 epochs,
+    // then 20 L-BFGS iterations).
+    for line in ["Adam: epoch 80/80, loss", "GLFGD: epoch 80/80, loss"] {
         assert!(stderr(&o).contains(line), "{line} missing from:\n{}", stderr(&o));
     }
     let run = std::fs::read_dir(&out).unwrap().next().unwrap().unwrap().path();
@@ -223,14 +226,14 @@ fn run_writes_tables_config_and_trajectories() {
     let back = std::fs::read_to_string(run.join("config.toml")).unwrap();
     assert!(back.contains("epochs = 60") && back.contains("glfgd"), "{back}");
 
-    // The saved network flies again without training, to the same metrics (the fly table prints
-    // 5 significant digits; the run's JSON has every bit).
-    let weights = run.join("weights/pinn__adam.txt");
+    // The saved network (f64 after L-BFGS) flies again without training, to the same metrics (the
+    // fly table prints 5 significant digits; the run's JSON has every bit).
+    let weights = run.join("weights/pinn__adam___l-bfgs.txt");
     let f =
         quadpinn(&["fly", "--config", cfg.to_str().unwrap(), "--pinn-weights", weights.to_str().unwrap()]);
     assert!(f.status.success(), "{}", stderr(&f));
     assert!(stderr(&f).contains("PINN controller around"), "{}", stderr(&f));
-    let row = meta["rows"].as_array().unwrap().iter().find(|r| r["model"] == "PINN (Adam)").unwrap();
+    let row = meta["rows"].as_array().unwrap().iter().find(|r| r["model"] == "PINN (Adam + L-BFGS)").unwrap();
     assert_eq!(row["condition"], "ideal");
     let mae_x = row["metrics"]["axes"][0]["mae"].as_f64().unwrap();
     let table = String::from_utf8_lossy(&f.stdout);
@@ -239,7 +242,7 @@ fn run_writes_tables_config_and_trajectories() {
     let bad = dir.join("bad.txt");
     std::fs::write(
         &bad,
-        std::fs::read_to_string(&weights).unwrap().replacen("precision f32", "precision f64", 1),
+        std::fs::read_to_string(&weights).unwrap().replacen("precision f64", "precision f16", 1),
     )
     .unwrap();
     let f = quadpinn(&["fly", "--config", cfg.to_str().unwrap(), "--pinn-weights", bad.to_str().unwrap()]);

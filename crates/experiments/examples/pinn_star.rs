@@ -42,7 +42,7 @@ fn main() {
     let cfg = TrainConfig { epochs, schedule, keep_best: true, ..TrainConfig::default() };
     let params = pinn.mlp().init(seed);
     let t0 = Instant::now();
-    let out = train(&mut pinn, &opt, params, &cfg, |e, t| {
+    let out = train(&mut pinn, &opt, params, &cfg, |e, t, _| {
         if (e + 1) % 1000 == 0 {
             eprintln!("epoch {:>6}: loss {:.4e}  ({:.1} s)", e + 1, t.total, t0.elapsed().as_secs_f64());
         }

@@ -119,6 +119,13 @@ pub struct RunConfig {
     pub sweep_per_decade: usize,
     /// Epochs of each sweep run.
     pub sweep_epochs: usize,
+    /// Back-offs allowed in a tuned training: at a divergence the lowest-loss weights are
+    /// restored and the rate lowered by one step of the sweep's grid (0: a divergence ends it).
+    pub backoffs: usize,
+    /// L-BFGS iterations in f64 after each tuned training (0: none).
+    pub lbfgs_iters: usize,
+    /// Gradient differences L-BFGS keeps.
+    pub lbfgs_memory: usize,
 }
 
 impl Default for RunConfig {
@@ -136,6 +143,9 @@ impl Default for RunConfig {
             sweep_lr: [1e-7, 1e-3],
             sweep_per_decade: 2,
             sweep_epochs: 200,
+            backoffs: 3,
+            lbfgs_iters: 0,
+            lbfgs_memory: 10,
         }
     }
 }

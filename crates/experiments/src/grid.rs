@@ -6,9 +6,9 @@
 //! of work are:
 //! - one flight per baseline controller (no seed: a flight is deterministic);
 //! - one PINN training and flight per cell and seed (seeds `run.seed`, `run.seed + 1`, ...);
-//! - one stability sweep per (activation, depth, optimizer) of the tuned cells (Adam excepted:
-//!   its rate is `run.adam_lr`), from the first seed's initialisation. The sweep is shared by the
-//!   seeds of a cell; it is the only dependency between units.
+//! - one stability sweep per (activation, depth, optimizer) of the tuned cells, Adam included,
+//!   from the first seed's initialisation. The sweep is shared by the seeds of a cell; it is the
+//!   only dependency between units.
 //!
 //! Results go to one directory: `grid.toml` (the resolved grid), `sweeps/KEY.json`,
 //! `runs/ID.json` (a [`RunRecord`]) and, for the baselines and the first seed, the flown
@@ -56,8 +56,8 @@ pub enum Hyper {
     /// The plain network of the paper (no named options, unit weights) at the paper's optimizer
     /// settings (`grid.paper_lr`, momentum 0.99, constant rate, the last epoch's weights).
     Paper,
-    /// The named options of the spec; Adam from `run.adam_lr` decaying to a tenth, the others at
-    /// the largest stable rate of their sweep; the lowest-loss weights.
+    /// The named options of the spec; every optimizer at the largest stable rate of its sweep,
+    /// constant, with up to `run.backoffs` back-offs; the lowest-loss weights.
     Tuned,
 }
 
@@ -320,7 +320,7 @@ impl Unit {
     /// The sweep this unit needs, if any.
     pub fn sweep_key(&self) -> Option<SweepKey> {
         match self {
-            Unit::Pinn { cell, .. } if cell.hyper == Hyper::Tuned && cell.optimizer != RunOptimizer::Adam => {
+            Unit::Pinn { cell, .. } if cell.hyper == Hyper::Tuned => {
                 Some(SweepKey {
                     activation: cell.activation.clone(),
                     depth: cell.depth,
@@ -608,7 +608,7 @@ impl Grid {
         })
     }
 
-    /// Runs one unit; a tuned cell other than Adam takes its rate from `sweeps`.
+    /// Runs one unit; a tuned cell takes its rate from `sweeps`.
     pub fn run_unit(
         &self,
         unit: &Unit,
@@ -634,16 +634,17 @@ impl Grid {
                 keep_best: false,
                 epochs: r.epochs,
                 seed,
+                backoff: None,
+                lbfgs: None,
             },
             Hyper::Tuned => {
-                let lr = match unit.sweep_key() {
-                    None => r.adam_lr,
-                    Some(key) => match sweeps.get(&key).expect("the sweeps run first").largest_stable {
-                        Some(lr) => lr,
-                        None => return Ok(no_stable_rate(kind, r, 0.0)),
-                    },
+                let key = unit.sweep_key().expect("a tuned cell has a sweep");
+                let Some(lr) = sweeps.get(&key).expect("the sweeps run first").largest_stable else {
+                    return Ok(no_stable_rate(kind, r, 0.0));
                 };
-                Training::tuned(kind, lr, r, seed)
+                // Every optimizer alike: constant at its swept rate (Adam too: measured no worse
+                // than its decaying schedule, docs/reproduction.md), no L-BFGS stage.
+                Training { schedule: Schedule::Constant, lbfgs: None, ..Training::tuned(kind, lr, r, seed) }
             }
         };
         Ok(self.bench().pinn(&opts, &training, &mut |_, _| {})?)
@@ -881,9 +882,9 @@ mod tests {
         assert_eq!(ids.len(), units.len(), "ids are unique");
         assert!(ids.contains("tanh-d6-glfgd-paper-s0") && ids.contains("baseline-pid-tuned"));
         assert!(ids.contains("baseline-se3-tuned") && ids.contains("baseline-lqr-tuned"));
-        // Sweeps: 2 activations x 3 depths x the 4 optimizers other than Adam.
+        // Sweeps: 2 activations x 3 depths x the 5 optimizers.
         let sweeps: BTreeSet<SweepKey> = units.iter().filter_map(Unit::sweep_key).collect();
-        assert_eq!(sweeps.len(), 24);
+        assert_eq!(sweeps.len(), 30);
         // The resolved grid parses back to itself.
         assert_eq!(&GridConfig::from_toml(&grid.config().to_toml()).unwrap(), grid.config());
     }

@@ -289,8 +289,16 @@ impl PinnController {
         tick_hz: f64,
         cascade: Cascade,
     ) -> Result<Self, pinn_core::weights::WeightsError> {
-        let (mlp, head, params) = pinn_core::weights::from_text::<f32>(text, None)?;
-        Ok(Self { plan: Plan::from_network(&mlp, &head, &params, vehicle, path, tick_hz), cascade })
+        // f32 from the optimizers, f64 after an L-BFGS stage: the file says which.
+        let plan = match pinn_core::weights::from_text::<f32>(text, None) {
+            Ok((mlp, head, params)) => Plan::from_network(&mlp, &head, &params, vehicle, path, tick_hz),
+            Err(pinn_core::weights::WeightsError::Mismatch { field: "precision", .. }) => {
+                let (mlp, head, params) = pinn_core::weights::from_text::<f64>(text, None)?;
+                Plan::from_network(&mlp, &head, &params, vehicle, path, tick_hz)
+            }
+            Err(e) => return Err(e),
+        };
+        Ok(Self { plan, cascade })
     }
 }
 
@@ -344,7 +352,7 @@ mod tests {
             keep_best: true,
             ..TrainConfig::default()
         };
-        let out = train(&mut pinn, &adam, init, &cfg, |_, _| {});
+        let out = train(&mut pinn, &adam, init, &cfg, |_, _, _| {});
         assert_eq!(out.stop, TrainStop::Completed);
         let after = plan_errors(&pinn, &out.params, &vehicle, &path, 0.05);
         // Measured when written: 1.22 m before, 0.8 cm after (f64, this seed).

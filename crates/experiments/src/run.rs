@@ -10,7 +10,9 @@ use rayon::prelude::*;
 
 use control_pid::{AnyController, Cascade, ControlError, ControllerKind};
 use fracgrad::{Adam, AdamConfig, AnyOptimizer, FracConfig, FracGd, FracKind, Sgd, SgdConfig};
-use pinn_core::{Schedule, Sweep, TrainConfig, TrainStop, log_grid, stability_sweep, train};
+use pinn_core::{
+    Backoff, LbfgsConfig, Schedule, Sweep, TrainConfig, TrainStop, log_grid, refine, stability_sweep, train,
+};
 use quad_dynamics::{SimOptions, Trajectory, Vehicle};
 use serde::{Deserialize, Serialize};
 
@@ -173,6 +175,12 @@ pub struct RunRow {
     pub estimation: Option<EstimationErrors>,
     /// Wall times.
     pub timing: Timing,
+    /// Back-offs of a tuned training: the epoch of each divergence and the rate from then on.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub backoffs: Vec<(usize, f64)>,
+    /// Loss-and-gradient evaluations of an L-BFGS stage (0: none).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub lbfgs_evaluations: usize,
     /// The flown trajectory.
     #[serde(skip)]
     pub record: Option<Trajectory>,
@@ -183,6 +191,10 @@ pub struct RunRow {
 
 fn ideal() -> String {
     "ideal".into()
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
 
 impl RunRow {
@@ -211,6 +223,8 @@ impl RunRow {
             crash: None,
             estimation: None,
             timing: Timing { train_s, flight_s: 0.0 },
+            backoffs: Vec::new(),
+            lbfgs_evaluations: 0,
             record: None,
             weights: None,
         }
@@ -304,6 +318,10 @@ pub const MAX_TRAINING_BYTES: f64 = 8.0 * (1u64 << 30) as f64;
 pub const MAX_TRAINING_WORK: f64 = 1e15;
 /// The most learning rates of a stability sweep.
 pub const MAX_SWEEP_RATES: usize = 1000;
+/// The most back-offs of one training (each lowers the rate by a step of the sweep's grid).
+pub const MAX_BACKOFFS: usize = 100;
+/// The most gradient differences L-BFGS may keep (each a copy of the parameters in f64).
+pub const MAX_LBFGS_MEMORY: usize = 1000;
 
 /// The parameters of the PINN's network for `hidden` (input: time and its Fourier features, at
 /// most 33; output: the 10 planned quantities), an upper bound used by the size checks.
@@ -416,6 +434,15 @@ pub fn prepare(
     if !(1..=MAX_EPOCHS).contains(&r.sweep_epochs) {
         return bad("sweep_epochs", r.sweep_epochs.to_string(), &format!("1 to {MAX_EPOCHS}"));
     }
+    if r.backoffs > MAX_BACKOFFS {
+        return bad("backoffs", r.backoffs.to_string(), &format!("0 to {MAX_BACKOFFS}"));
+    }
+    if r.lbfgs_iters > MAX_EPOCHS {
+        return bad("lbfgs_iters", r.lbfgs_iters.to_string(), &format!("0 to {MAX_EPOCHS}"));
+    }
+    if !(1..=MAX_LBFGS_MEMORY).contains(&r.lbfgs_memory) {
+        return bad("lbfgs_memory", r.lbfgs_memory.to_string(), &format!("1 to {MAX_LBFGS_MEMORY}"));
+    }
     let path = Path::new(&cfg.trajectory)?;
     // The rates against the flight's real length, before any work.
     cfg.sim.options().validate()?;
@@ -449,11 +476,16 @@ pub struct Training {
     pub epochs: usize,
     /// Seed of the network's initialisation.
     pub seed: u64,
+    /// Back off on divergence instead of stopping.
+    pub backoff: Option<Backoff>,
+    /// An L-BFGS stage in f64 after the optimizer's epochs.
+    pub lbfgs: Option<LbfgsConfig>,
 }
 
 impl Training {
     /// A tuned run of `[run]`: the optimizer's schedule ([`schedule`]), the lowest-loss weights,
-    /// `run.epochs` and `run.frac_order`.
+    /// `run.epochs` and `run.frac_order`; up to `run.backoffs` back-offs by one step of the sweep's
+    /// grid (`10^(-1 / sweep_per_decade)`), and `run.lbfgs_iters` of L-BFGS after.
     pub fn tuned(optimizer: RunOptimizer, lr: f64, r: &RunConfig, seed: u64) -> Self {
         Self {
             optimizer,
@@ -463,7 +495,22 @@ impl Training {
             keep_best: true,
             epochs: r.epochs,
             seed,
+            backoff: (r.backoffs > 0).then(|| Backoff {
+                factor: 10f64.powf(-1.0 / r.sweep_per_decade.max(1) as f64),
+                max: r.backoffs,
+            }),
+            lbfgs: (r.lbfgs_iters > 0).then(|| LbfgsConfig {
+                iterations: r.lbfgs_iters,
+                memory: r.lbfgs_memory,
+                ..LbfgsConfig::default()
+            }),
         }
+    }
+
+    /// The model's name in tables: `PINN (Adam)`, `PINN (Adam + L-BFGS)`.
+    pub fn model(&self) -> String {
+        let refine = if self.lbfgs.is_some() { " + L-BFGS" } else { "" };
+        format!("PINN ({}{refine})", self.optimizer.label())
     }
 }
 
@@ -517,6 +564,8 @@ impl Bench<'_> {
             crash: f.crash,
             estimation: f.estimation,
             timing: Timing { train_s: 0.0, flight_s: t0.elapsed().as_secs_f64() },
+            backoffs: Vec::new(),
+            lbfgs_evaluations: 0,
             record: Some(f.record),
             weights: None,
         })
@@ -588,15 +637,16 @@ impl Bench<'_> {
         Ok(stability_sweep(&mut pinn, |lr| make(lr).expect("checked"), &init, &settings.lrs, settings.epochs))
     }
 
-    /// Trains the PINN of `opts` as `training` says and flies it as a controller. A diverged
-    /// training or a failed flight is a row with its outcome, not an error.
+    /// Trains the PINN of `opts` as `training` says (then refines it with L-BFGS in f64 if asked)
+    /// and flies it as a controller. A diverged training or a failed flight is a row with its
+    /// outcome, not an error.
     pub fn pinn(
         &self,
         opts: &PinnOptions,
         training: &Training,
         progress: &mut dyn FnMut(usize, f64),
     ) -> Result<RunRow, RunError> {
-        let model = format!("PINN ({})", training.optimizer.label());
+        let model = training.model();
         let t0 = Instant::now();
         let mut pinn = build::<f32>(self.vehicle, self.path, opts)?;
         let init = pinn.mlp().init::<f32>(training.seed);
@@ -605,34 +655,74 @@ impl Bench<'_> {
             epochs: training.epochs,
             schedule: training.schedule,
             keep_best: training.keep_best,
+            backoff: training.backoff,
             ..TrainConfig::default()
         };
-        let out = train(&mut pinn, &opt, init, &cfg, |e, t| progress(e + 1, t.total));
-        let train_s = t0.elapsed().as_secs_f64();
+        let out = train(&mut pinn, &opt, init, &cfg, |e, t, _| progress(e + 1, t.total));
         let lr = Some(training.lr);
+        let backoffs = out.backoffs.iter().map(|b| (b.epoch, b.scale * training.lr)).collect();
         if let TrainStop::Diverged { epoch, .. } = &out.stop {
             // Recorded as diverged: no plan is flown from a run that diverged.
+            let train_s = t0.elapsed().as_secs_f64();
             let mut row = RunRow::unflown(model, Outcome::Diverged, out.stop.to_string(), lr, train_s);
             row.epochs_run = *epoch;
             row.best_loss = out.best.0.is_finite().then_some(out.best);
+            row.backoffs = backoffs;
             return Ok(row);
         }
-        let plan_err = plan_errors(&pinn, &out.params, self.vehicle, self.path, 1.0 / self.sim.tick_hz);
+        let trained = Trained {
+            model,
+            lr,
+            epochs_run: out.history.len(),
+            best: out.best,
+            backoffs,
+            t0,
+            seed: training.seed,
+        };
+        match training.lbfgs {
+            None => self.fly_trained(trained, &pinn, &out.params, 0),
+            Some(l) => {
+                let mut pinn64 = build::<f64>(self.vehicle, self.path, opts)?;
+                let init = out.params.iter().map(|&p| f64::from(p)).collect();
+                let e = training.epochs;
+                // Progress counts iterations on from the epochs (a line search may evaluate more often).
+                let refined = refine(&mut pinn64, init, &l, |n, loss, _| {
+                    if n <= l.iterations {
+                        progress(e + n, loss)
+                    }
+                })?;
+                let best =
+                    if refined.loss < out.best.0 { (refined.loss, e + refined.iterations) } else { out.best };
+                self.fly_trained(Trained { best, ..trained }, &pinn64, &refined.params, refined.evaluations)
+            }
+        }
+    }
+
+    /// Flies trained weights as the PINN controller: the row of [`Bench::pinn`].
+    fn fly_trained<F: pinn_core::weights::Bits>(
+        &self,
+        t: Trained,
+        pinn: &pinn_core::Pinn<F, pinn_core::QuadLoss>,
+        params: &[F],
+        lbfgs_evaluations: usize,
+    ) -> Result<RunRow, RunError> {
+        let train_s = t.t0.elapsed().as_secs_f64();
+        let plan_err = plan_errors(pinn, params, self.vehicle, self.path, 1.0 / self.sim.tick_hz);
         let t1 = Instant::now();
         let controller = PinnController {
-            plan: Plan::sample(&pinn, &out.params, self.vehicle, self.path, self.sim.tick_hz),
+            plan: Plan::sample(pinn, params, self.vehicle, self.path, self.sim.tick_hz),
             cascade: self.pinn_cascade.clone(),
         };
         let flight =
-            fly_controller_in(&controller, self.vehicle, self.path, self.sim, self.conditions, training.seed);
-        let weights = Some(pinn_core::weights::to_text(pinn.mlp(), pinn.head(), &out.params));
+            fly_controller_in(&controller, self.vehicle, self.path, self.sim, self.conditions, t.seed);
+        let weights = Some(pinn_core::weights::to_text(pinn.mlp(), pinn.head(), params));
         let (outcome, status, metrics, crash, estimation, record) = match flight {
             Ok(f) if plan_err.motion_ratio < PLATEAU_MOTION_RATIO => {
                 let status = format!(
                     "plateau: the plan moves {:.1} % of the reference's distance (best loss {:.4e} at epoch {})",
                     100.0 * plan_err.motion_ratio,
-                    out.best.0,
-                    out.best.1
+                    t.best.0,
+                    t.best.1
                 );
                 (Outcome::Plateau, status, Some(f.metrics), f.crash, f.estimation, Some(f.record))
             }
@@ -640,22 +730,35 @@ impl Bench<'_> {
             Err(e) => (Outcome::FlightFailed, format!("the flight stopped: {e}"), None, None, None, None),
         };
         Ok(RunRow {
-            model,
+            model: t.model,
             condition: self.conditions.config.label(),
             outcome,
             status,
-            lr,
-            epochs_run: out.history.len(),
-            best_loss: Some(out.best),
+            lr: t.lr,
+            epochs_run: t.epochs_run,
+            best_loss: Some(t.best),
             metrics,
             plan: Some(plan_err),
             crash,
             estimation,
             timing: Timing { train_s, flight_s: t1.elapsed().as_secs_f64() },
+            backoffs: t.backoffs,
+            lbfgs_evaluations,
             record,
             weights,
         })
     }
+}
+
+/// A finished training, before its flight.
+struct Trained {
+    model: String,
+    lr: Option<f64>,
+    epochs_run: usize,
+    best: (f64, usize),
+    backoffs: Vec<(usize, f64)>,
+    t0: Instant,
+    seed: u64,
 }
 
 /// `SE(3)` and `LQR` by kind; for a cascade `PID+FF` with feedforward, `FOPID` for a file named
@@ -755,7 +858,7 @@ impl Bench<'_> {
         progress(RunProgress::Phase(format!("training the PINN with {} at lr {lr:e}", kind.label())));
         let training = Training::tuned(kind, lr, r, r.seed);
         let mut row = self.pinn(popts, &training, &mut |epoch, loss| {
-            progress(RunProgress::Epoch { optimizer: kind, epoch, total: r.epochs, loss })
+            progress(RunProgress::Epoch { optimizer: kind, epoch, total: r.epochs + r.lbfgs_iters, loss })
         })?;
         row.timing.train_s += sweep_s;
         Ok(row)

@@ -11,7 +11,7 @@ use proptest::prelude::*;
 use quad_dynamics::Vehicle;
 
 /// The numeric fields of configs/star.toml, as (table path, key).
-const FIELDS: [(&str, &str); 20] = [
+const FIELDS: [(&str, &str); 23] = [
     ("trajectory", "radius_m"),
     ("trajectory", "altitude_m"),
     ("trajectory", "vertices"),
@@ -30,6 +30,9 @@ const FIELDS: [(&str, &str); 20] = [
     ("run", "frac_order"),
     ("run", "sweep_per_decade"),
     ("run", "sweep_epochs"),
+    ("run", "backoffs"),
+    ("run", "lbfgs_iters"),
+    ("run", "lbfgs_memory"),
     ("conditions.mismatch", "mass_factor"),
     ("conditions.mismatch", "latency_s"),
 ];

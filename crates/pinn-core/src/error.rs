@@ -18,6 +18,9 @@ pub enum PinnError {
     /// Several invalid parameters (every one is listed).
     #[error("invalid parameters:\n{}", .0.iter().map(|e| format!("  - {e}")).collect::<Vec<_>>().join("\n"))]
     InvalidParams(Vec<PinnError>),
+    /// The L-BFGS refinement could not run.
+    #[error("L-BFGS refinement failed: {0}")]
+    Refine(String),
 }
 
 impl PinnError {

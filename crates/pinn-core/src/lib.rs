@@ -32,6 +32,7 @@ pub mod error;
 pub mod fastmath;
 pub mod loss;
 pub mod mlp;
+pub mod refine;
 pub mod train;
 pub mod weights;
 
@@ -39,9 +40,10 @@ pub use activation::Activation;
 pub use error::PinnError;
 pub use loss::{Head, LossKind, LossTerms, QuadLoss, QuadModel, QuadWeights, Residual, Streams};
 pub use mlp::{Mlp, MlpConfig, Workspace};
+pub use refine::{LbfgsConfig, RefineOutcome, refine};
 pub use train::{
-    Pinn, Schedule, Sweep, SweepPoint, TrainConfig, TrainOutcome, TrainStop, default_blocks, log_grid,
-    predict, stability_sweep, train,
+    Backoff, BackoffEvent, Pinn, Schedule, Sweep, SweepPoint, TrainConfig, TrainOutcome, TrainStop,
+    default_blocks, log_grid, predict, stability_sweep, train,
 };
 
 /// The floating-point types the network runs on (`f32`, `f64`): fracgrad's `Real` for the

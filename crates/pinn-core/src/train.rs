@@ -235,6 +235,30 @@ pub struct TrainConfig {
     pub explode_factor: f64,
     /// Divergence when [`Pinn::time_dependence`] falls below this (the output froze).
     pub frozen_below: f64,
+    /// Back off instead of stopping at a divergence (`None`: stop).
+    pub backoff: Option<Backoff>,
+}
+
+/// Backing off on divergence: the lowest-loss weights are restored, the optimizer's state is
+/// reset and its rate multiplied by `factor`, and training goes on (the epochs count on), at most
+/// `max` times; the next divergence stops the run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Backoff {
+    /// Rate multiplier per back-off, in (0, 1).
+    pub factor: f64,
+    /// Most back-offs in one run.
+    pub max: usize,
+}
+
+/// One back-off of a run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BackoffEvent {
+    /// The epoch whose divergence caused it.
+    pub epoch: usize,
+    /// Why it diverged.
+    pub reason: String,
+    /// The rate multiplier from then on (the product of the factors so far).
+    pub scale: f64,
 }
 
 impl Default for TrainConfig {
@@ -246,6 +270,7 @@ impl Default for TrainConfig {
             target_loss: None,
             explode_factor: 1e3,
             frozen_below: 1e-9,
+            backoff: None,
         }
     }
 }
@@ -292,74 +317,86 @@ pub struct TrainOutcome<F> {
     pub history: Vec<LossTerms>,
     /// How it ended.
     pub stop: TrainStop,
+    /// The back-offs on the way, in order (empty without [`TrainConfig::backoff`]).
+    pub backoffs: Vec<BackoffEvent>,
 }
 
-/// Trains `params` on `pinn` with `opt`. `progress(epoch, terms)` is called after every epoch.
+/// Trains `params` on `pinn` with `opt`. `progress(epoch, terms, params)` is called after every
+/// epoch with the loss terms before its step and the parameters after it.
 pub fn train<F: Scalar, R: Residual, O: Optimizer<F>>(
     pinn: &mut Pinn<F, R>,
     opt: &O,
     mut params: Vec<F>,
     cfg: &TrainConfig,
-    mut progress: impl FnMut(usize, &LossTerms),
+    mut progress: impl FnMut(usize, &LossTerms, &[F]),
 ) -> TrainOutcome<F> {
     let mut grad = vec![F::zero(); params.len()];
+    // The lowest-loss weights are needed to return them or to back off to them.
+    let track_best = cfg.keep_best || cfg.backoff.is_some();
     let mut best_params = params.clone();
     let mut state = opt.init(params.len());
     let mut history = Vec::with_capacity(cfg.epochs);
+    let mut backoffs = Vec::new();
     let (mut best, mut initial, mut last_finite) = ((f64::INFINITY, 0), None, f64::NAN);
-    let base = opt.learning_rate();
-    let finish = |params: Vec<F>, best_params: Vec<F>, best, history, stop| TrainOutcome {
-        params: if cfg.keep_best { best_params } else { params },
-        best,
-        history,
-        stop,
-    };
+    let (base, mut scale) = (opt.learning_rate(), 1.0);
     for epoch in 0..cfg.epochs {
         let terms = pinn.loss_and_grad(&params, &mut grad);
         let loss = terms.total;
-        let lf = last_finite;
-        let diverged = move |reason: String| TrainStop::Diverged { epoch, reason, last_finite: lf };
+        let mut diverged = None;
         if !loss.is_finite() {
-            return finish(params, best_params, best, history, diverged("non-finite loss".into()));
+            diverged = Some("non-finite loss".to_string());
+        } else if loss > cfg.explode_factor * *initial.get_or_insert(loss) {
+            diverged = Some(format!("loss above {:e} x initial", cfg.explode_factor));
+        } else if pinn.time_dependence() < cfg.frozen_below {
+            diverged = Some("output no longer depends on time".to_string());
         }
-        let l0 = *initial.get_or_insert(loss);
-        if loss > cfg.explode_factor * l0 {
-            return finish(
-                params,
-                best_params,
-                best,
-                history,
-                diverged(format!("loss above {:e} x initial", cfg.explode_factor)),
-            );
-        }
-        if pinn.time_dependence() < cfg.frozen_below {
-            return finish(
-                params,
-                best_params,
-                best,
-                history,
-                diverged("output no longer depends on time".into()),
-            );
-        }
-        last_finite = loss;
-        history.push(terms);
-        if loss < best.0 {
-            best = (loss, epoch);
-            if cfg.keep_best {
-                best_params.copy_from_slice(&params);
+        if diverged.is_none() {
+            last_finite = loss;
+            history.push(terms);
+            if loss < best.0 {
+                best = (loss, epoch);
+                if track_best {
+                    best_params.copy_from_slice(&params);
+                }
+            }
+            if cfg.target_loss.is_some_and(|t| loss <= t) {
+                return finish(cfg, params, best_params, best, history, TrainStop::Target(epoch), backoffs);
+            }
+            let lr = scale * cfg.schedule.lr(base, epoch, cfg.epochs);
+            match opt.step(lr, &mut params, &grad, &mut state) {
+                Ok(_) => progress(epoch, &terms, &params),
+                Err(Divergence { reason, .. }) => diverged = Some(reason.to_string()),
             }
         }
-        if cfg.target_loss.is_some_and(|t| loss <= t) {
-            return finish(params, best_params, best, history, TrainStop::Target(epoch));
+        if let Some(reason) = diverged {
+            match cfg.backoff {
+                // Only from weights that trained at least one epoch.
+                Some(b) if backoffs.len() < b.max && best.0.is_finite() => {
+                    scale *= b.factor;
+                    backoffs.push(BackoffEvent { epoch, reason, scale });
+                    params.copy_from_slice(&best_params);
+                    state = opt.init(params.len());
+                }
+                _ => {
+                    let stop = TrainStop::Diverged { epoch, reason, last_finite };
+                    return finish(cfg, params, best_params, best, history, stop, backoffs);
+                }
+            }
         }
-        let lr = cfg.schedule.lr(base, epoch, cfg.epochs);
-        if let Err(Divergence { reason, .. }) = opt.step(lr, &mut params, &grad, &mut state) {
-            let stop = TrainStop::Diverged { epoch, reason: reason.to_string(), last_finite: loss };
-            return finish(params, best_params, best, history, stop);
-        }
-        progress(epoch, &terms);
     }
-    finish(params, best_params, best, history, TrainStop::Completed)
+    finish(cfg, params, best_params, best, history, TrainStop::Completed, backoffs)
+}
+
+fn finish<F>(
+    cfg: &TrainConfig,
+    params: Vec<F>,
+    best_params: Vec<F>,
+    best: (f64, usize),
+    history: Vec<LossTerms>,
+    stop: TrainStop,
+    backoffs: Vec<BackoffEvent>,
+) -> TrainOutcome<F> {
+    TrainOutcome { params: if cfg.keep_best { best_params } else { params }, best, history, stop, backoffs }
 }
 
 /// One learning rate of a stability sweep.
@@ -411,7 +448,7 @@ pub fn stability_sweep<F: Scalar, R: Residual, O: Optimizer<F>>(
     let points: Vec<SweepPoint> = lrs
         .iter()
         .map(|&lr| {
-            let out = train(pinn, &make_opt(lr), init.to_vec(), &cfg, |_, _| {});
+            let out = train(pinn, &make_opt(lr), init.to_vec(), &cfg, |_, _, _| {});
             let first = out.history.first().map_or(f64::NAN, |t| t.total);
             let last = out.history.last().map_or(f64::NAN, |t| t.total);
             SweepPoint { lr, stop: out.stop, losses: (first, last) }

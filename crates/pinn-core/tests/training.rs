@@ -3,8 +3,8 @@
 use fracgrad::{Adam, AdamConfig, Sgd, SgdConfig};
 use pinn_core::loss::{LossTerms, Streams, at};
 use pinn_core::{
-    Activation, Head, LossKind, Mlp, MlpConfig, Pinn, QuadLoss, QuadModel, QuadWeights, Residual, Schedule,
-    TrainConfig, TrainStop, train,
+    Activation, Backoff, Head, LbfgsConfig, LossKind, Mlp, MlpConfig, Pinn, QuadLoss, QuadModel, QuadWeights,
+    Residual, Schedule, TrainConfig, TrainStop, refine, train,
 };
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -68,7 +68,7 @@ fn learns_a_damped_oscillator() {
         keep_best: true,
         ..TrainConfig::default()
     };
-    let out = train(&mut pinn, &adam, mlp.init::<f64>(1), &cfg, |_, _| {});
+    let out = train(&mut pinn, &adam, mlp.init::<f64>(1), &cfg, |_, _, _| {});
     assert_eq!(out.stop, TrainStop::Completed);
     // The exact solution, checked between the collocation points too.
     let wd = w * (1.0 - zeta * zeta).sqrt();
@@ -218,7 +218,7 @@ fn divergence_is_reported_not_raised() {
         &sgd,
         mlp.init::<f64>(2),
         &TrainConfig { epochs: 500, ..TrainConfig::default() },
-        |_, _| {},
+        |_, _, _| {},
     );
     match &out.stop {
         TrainStop::Diverged { epoch, reason, last_finite } => {
@@ -230,6 +230,63 @@ fn divergence_is_reported_not_raised() {
         }
         s => panic!("expected divergence, got {s}"),
     }
+}
+
+#[test]
+fn backing_off_turns_a_divergence_into_a_finished_run_at_a_lower_rate() {
+    let (mlp, mut pinn) = small_oscillator();
+    let sgd = Sgd::new(SgdConfig { lr: 10.0, momentum: 0.99, ..SgdConfig::default() }).unwrap();
+    let backoff = Backoff { factor: 0.1, max: 8 };
+    let cfg = TrainConfig { epochs: 500, keep_best: true, backoff: Some(backoff), ..TrainConfig::default() };
+    let out = train(&mut pinn, &sgd, mlp.init::<f64>(2), &cfg, |_, _, _| {});
+    // The same run stops at its first divergence without back-off (the test above).
+    assert_eq!(out.stop, TrainStop::Completed, "{:?}", out.backoffs);
+    assert!(!out.backoffs.is_empty() && out.backoffs.len() <= 8, "{:?}", out.backoffs);
+    for (k, b) in out.backoffs.iter().enumerate() {
+        assert!((b.scale - 0.1f64.powi(k as i32 + 1)).abs() < 1e-15 * b.scale, "{b:?}");
+        assert!(k == 0 || b.epoch > out.backoffs[k - 1].epoch, "{:?}", out.backoffs);
+    }
+    let first = out.history[0].total;
+    assert!(out.best.0 < first, "best {} against the initial {first}", out.best.0);
+    // The returned weights are the best ones.
+    assert!((pinn.loss(&out.params).total - out.best.0).abs() <= 1e-12 * out.best.0);
+
+    // At most `max` back-offs: with none left the divergence stops the run as before.
+    let cfg = TrainConfig { backoff: Some(Backoff { factor: 0.999, max: 2 }), ..cfg };
+    let out = train(&mut pinn, &sgd, mlp.init::<f64>(2), &cfg, |_, _, _| {});
+    assert!(matches!(out.stop, TrainStop::Diverged { .. }), "{}", out.stop);
+    assert_eq!(out.backoffs.len(), 2);
+}
+
+#[test]
+fn lbfgs_after_adam_goes_far_below_more_adam_and_never_raises_the_loss() {
+    let (mlp, mut pinn) = small_oscillator();
+    let adam = Adam::new(AdamConfig { lr: 1e-2, ..AdamConfig::default() }).unwrap();
+    let warm = TrainConfig { epochs: 300, keep_best: true, ..TrainConfig::default() };
+    let start = train(&mut pinn, &adam, mlp.init::<f64>(3), &warm, |_, _, _| {});
+    let l0 = start.best.0;
+    let mut losses = Vec::new();
+    let cfg = LbfgsConfig { iterations: 200, ..LbfgsConfig::default() };
+    let out = refine(&mut pinn, start.params.clone(), &cfg, |_, l, _| losses.push(l)).unwrap();
+    assert_eq!(losses.len(), out.evaluations);
+    assert!(out.iterations <= 200 && out.evaluations >= out.iterations, "{out:?}");
+    assert!((pinn.loss(&out.params).total - out.loss).abs() <= 1e-12 * out.loss.max(1e-300));
+    // As many more Adam epochs as L-BFGS evaluated losses.
+    let more = TrainConfig { epochs: out.evaluations, keep_best: true, ..TrainConfig::default() };
+    let adam_more = train(&mut pinn, &adam, start.params, &more, |_, _, _| {});
+    assert!(
+        out.loss < 0.1 * adam_more.best.0,
+        "L-BFGS {} against Adam {} (from {l0})",
+        out.loss,
+        adam_more.best.0
+    );
+    // Strong Wolfe steps: the loss at the iterates never rises; the best is at most the start.
+    assert!(out.loss <= l0);
+    // A start with a non-finite loss is refused with the reason.
+    let mut bad = vec![f64::NAN; mlp.n_params()];
+    bad[0] = 0.0;
+    let e = refine(&mut pinn, bad, &cfg, |_, _, _| {}).unwrap_err();
+    assert!(e.to_string().contains("initial loss"), "{e}");
 }
 
 #[test]
@@ -279,7 +336,7 @@ fn blocks_change_nothing_but_rounding_and_threads_change_nothing_at_all() {
                 &adam,
                 p.clone(),
                 &TrainConfig { epochs: 30, ..TrainConfig::default() },
-                |_, _| {},
+                |_, _, _| {},
             )
             .params
         })
