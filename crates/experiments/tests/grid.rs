@@ -46,14 +46,14 @@ fn one_or_two_threads_give_the_same_files_and_a_killed_grid_resumes() {
     let two = ablate(&grid, &opts(&b, 2), &|_| {}).unwrap();
     assert_eq!(one, two);
     assert_eq!(one.computed.len(), units);
-    assert_eq!(one.sweeps.len(), 2 * 2 * 4, "one sweep per activation, depth and non-Adam optimizer");
+    assert_eq!(one.sweeps.len(), 2 * 2 * 5, "one sweep per activation, depth and optimizer");
     let (ca, cb) = (contents(&a), contents(&b));
     assert_eq!(ca, cb, "--jobs 1 and --jobs 2 differ beyond timing");
 
     // Every run is recorded, diverged or not; the flown ones of the first seed and the baselines
     // keep their trajectory.
     let (_, runs, sweeps) = load(&a).unwrap();
-    assert_eq!((runs.len(), sweeps.len()), (units, 16));
+    assert_eq!((runs.len(), sweeps.len()), (units, 20));
     let kept = runs
         .iter()
         .filter(|r| r.row.metrics.is_some() && !matches!(&r.unit, Unit::Pinn { seed, .. } if *seed != 0))
@@ -62,7 +62,7 @@ fn one_or_two_threads_give_the_same_files_and_a_killed_grid_resumes() {
     let weights =
         runs.iter().filter(|r| matches!(&r.unit, Unit::Pinn { seed: 0, .. }) && r.row.plan.is_some()).count();
     assert!(weights >= 20, "{weights}: every first-seed PINN that trained keeps its weights");
-    assert_eq!(ca.len(), units + 16 + 1 + kept + weights, "runs, sweeps, grid.toml, trajectories, weights");
+    assert_eq!(ca.len(), units + 20 + 1 + kept + weights, "runs, sweeps, grid.toml, trajectories, weights");
     assert!(runs.iter().all(|r| r.row.outcome != Outcome::FlightFailed || r.row.metrics.is_none()));
 
     // Without --resume a finished directory is refused, untouched.
