@@ -320,13 +320,11 @@ impl Unit {
     /// The sweep this unit needs, if any.
     pub fn sweep_key(&self) -> Option<SweepKey> {
         match self {
-            Unit::Pinn { cell, .. } if cell.hyper == Hyper::Tuned => {
-                Some(SweepKey {
-                    activation: cell.activation.clone(),
-                    depth: cell.depth,
-                    optimizer: cell.optimizer,
-                })
-            }
+            Unit::Pinn { cell, .. } if cell.hyper == Hyper::Tuned => Some(SweepKey {
+                activation: cell.activation.clone(),
+                depth: cell.depth,
+                optimizer: cell.optimizer,
+            }),
             _ => None,
         }
     }

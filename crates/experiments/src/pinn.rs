@@ -137,9 +137,9 @@ pub struct PlanErrors {
     pub position_max: f64,
     /// Mean absolute roll and pitch error, rad.
     pub attitude_mae: f64,
-    /// How far the plan moves against the reference: the mean distance of the planned position
-    /// from its start over the mean distance of the reference from its start (1: as far, 0: a
-    /// hover plan; 1 for a reference that does not move). Absent in records before it existed.
+    /// How far the plan travels against the reference in the second half of the flight: the
+    /// length of the planned path over the length of the reference's ([`motion_ratio`]; 1: as far,
+    /// 0: a plan that stands still). Absent in records before it existed.
     #[serde(default = "unknown_motion")]
     pub motion_ratio: f64,
 }
@@ -148,19 +148,27 @@ fn unknown_motion() -> f64 {
     f64::NAN
 }
 
-/// The mean distance of `planned` from its first point over that of `reference` (1 when the
-/// reference does not move): 0 for a hover plan, 1 for a plan that moves as far as the reference.
+/// The length of the path `planned` over that of `reference`, both over the second half of their
+/// samples (1 when the reference does not move there): about 0 for a plan that stands still, 1
+/// for a plan that travels as far as the reference.
+///
+/// A path length, not a distance from the start, and over the second half: a network whose
+/// output hardly depends on time, under hard initial conditions, plans a drift from the start to a
+/// fixed point (the point that best fits the reference on average) and parks there; it is far
+/// from the start, and over the whole flight travels about a tenth of the star, but in the
+/// second half it hardly moves.
 pub fn motion_ratio(planned: &[[f64; 3]], reference: &[[f64; 3]]) -> f64 {
-    let motion = |p: &[[f64; 3]]| -> f64 {
-        let Some(first) = p.first() else { return 0.0 };
-        p.iter()
-            .map(|x| {
-                ((x[0] - first[0]).powi(2) + (x[1] - first[1]).powi(2) + (x[2] - first[2]).powi(2)).sqrt()
+    let length = |p: &[[f64; 3]]| -> f64 {
+        p[p.len() / 2..]
+            .windows(2)
+            .map(|w| {
+                ((w[1][0] - w[0][0]).powi(2) + (w[1][1] - w[0][1]).powi(2) + (w[1][2] - w[0][2]).powi(2))
+                    .sqrt()
             })
             .sum()
     };
-    let r = motion(reference);
-    if r > 0.0 { motion(planned) / r } else { 1.0 }
+    let r = length(reference);
+    if r > 0.0 { length(planned) / r } else { 1.0 }
 }
 
 /// Evaluates a trained plan every `dt` seconds.
@@ -321,7 +329,7 @@ impl Controller for PinnController {
 #[cfg(test)]
 mod tests {
     #[test]
-    fn motion_ratio_tells_a_hover_plan_from_a_flight() {
+    fn motion_ratio_tells_a_standing_or_parked_plan_from_a_flight() {
         let reference: Vec<[f64; 3]> =
             (0..50).map(|k| [0.1 * k as f64, (0.2 * k as f64).sin(), 1.5]).collect();
         let hover: Vec<[f64; 3]> = reference.iter().map(|_| [0.0, 0.0, 1.5]).collect();
@@ -330,6 +338,12 @@ mod tests {
         assert!((super::motion_ratio(&reference, &reference) - 1.0).abs() < 1e-15);
         assert!((super::motion_ratio(&half, &reference) - 0.5).abs() < 1e-12);
         assert_eq!(super::motion_ratio(&half, &hover), 1.0, "a reference that does not move");
+        // A plan that drifts once to a fixed point 0.6 m away and parks there (what a frozen
+        // network under hard initial conditions plans) is far from its start but hardly travels.
+        let parked: Vec<[f64; 3]> =
+            (0..50).map(|k| [0.6 * (1.0 - (-(k as f64) / 3.0).exp()), 0.0, 1.5]).collect();
+        let r = super::motion_ratio(&parked, &reference);
+        assert!(r < 0.01, "{r}");
     }
 
     use super::*;

@@ -60,6 +60,8 @@ pub struct Aggregate {
     pub outcomes: BTreeMap<Outcome, usize>,
     /// Epochs at which the diverged runs diverged.
     pub diverged_at: Vec<usize>,
+    /// Epochs of the first back-off of the runs that backed off (whatever their outcome).
+    pub backed_off_at: Vec<usize>,
     /// The learning rates used.
     pub lrs: Vec<f64>,
     /// `[metric][axis]`: MAE, MSE, ISE of x, y, z, roll, pitch, yaw over the flown runs.
@@ -74,8 +76,12 @@ impl Aggregate {
     fn of(model: String, cell: Option<Cell>, expected: usize, runs: &[&RunRecord]) -> Self {
         let mut outcomes = BTreeMap::new();
         let mut diverged_at = Vec::new();
+        let mut backed_off_at = Vec::new();
         let mut lrs = Vec::new();
         for r in runs {
+            if let Some(&(epoch, _)) = r.row.backoffs.first() {
+                backed_off_at.push(epoch);
+            }
             *outcomes.entry(r.row.outcome).or_insert(0) += 1;
             if r.row.outcome == Outcome::Diverged {
                 diverged_at.push(r.row.epochs_run);
@@ -85,6 +91,7 @@ impl Aggregate {
             }
         }
         diverged_at.sort_unstable();
+        backed_off_at.sort_unstable();
         // The means are over the runs that trained and flew: a plateau (a hover plan) is counted,
         // like a divergence, not averaged.
         let flown: Vec<_> = runs
@@ -111,6 +118,7 @@ impl Aggregate {
             flown: flown.len(),
             outcomes,
             diverged_at,
+            backed_off_at,
             lrs,
             metrics,
             plan_position_mae: Stat::of(&plan),
@@ -118,17 +126,17 @@ impl Aggregate {
         }
     }
 
-    /// "3 ok", "3 diverged (epochs 2-3)", "1 of 3 missing", ...
+    /// "3 ok", "3 diverged (epochs 2-3)", "1 of 3 missing", "3 ok (2 backed off, epochs 78-424)", ...
     fn status(&self) -> String {
+        let epochs = |v: &[usize]| {
+            let (lo, hi) = (v[0], v[v.len() - 1]);
+            if lo == hi { format!("epoch {lo}") } else { format!("epochs {lo}-{hi}") }
+        };
         let mut parts: Vec<String> = self
             .outcomes
             .iter()
             .map(|(k, n)| match k {
-                Outcome::Diverged => {
-                    let (lo, hi) = (self.diverged_at[0], self.diverged_at[self.diverged_at.len() - 1]);
-                    let at = if lo == hi { format!("epoch {lo}") } else { format!("epochs {lo}-{hi}") };
-                    format!("{n} diverged ({at})")
-                }
+                Outcome::Diverged => format!("{n} diverged ({})", epochs(&self.diverged_at)),
                 Outcome::NoStableRate => format!("{n} no stable lr"),
                 Outcome::FlightFailed => format!("{n} flight failed"),
                 Outcome::Plateau => format!("{n} plateau"),
@@ -138,7 +146,11 @@ impl Aggregate {
         if self.found < self.expected {
             parts.push(format!("{} missing", self.expected - self.found));
         }
-        parts.join(", ")
+        let mut s = parts.join(", ");
+        if !self.backed_off_at.is_empty() {
+            s += &format!(" ({} backed off, {})", self.backed_off_at.len(), epochs(&self.backed_off_at));
+        }
+        s
     }
 }
 
@@ -611,7 +623,7 @@ mod tests {
             row.metrics = Some(Metrics::from_errors(&[[error; 6]; 4], 0.005));
             RunRecord { id: format!("s{seed}"), unit: Unit::Pinn { cell: cell.clone(), seed }, row }
         };
-        let runs =
+        let mut runs =
             [record(0, Outcome::Ok, 0.01), record(1, Outcome::Ok, 0.03), record(2, Outcome::Plateau, 2.0)];
         let refs: Vec<&RunRecord> = runs.iter().collect();
         let agg = Aggregate::of("PINN (SGD)".into(), Some(cell.clone()), 3, &refs);
@@ -619,6 +631,13 @@ mod tests {
         let mae_x = agg.metrics.unwrap()[0][0].mean;
         assert!((mae_x - 0.02).abs() < 1e-12, "{mae_x}");
         assert_eq!(agg.status(), "2 ok, 1 plateau");
+        // Runs that backed off are averaged by their outcome and named with their first back-off.
+        runs[0].row.backoffs = vec![(424, 0.03), (500, 0.01)];
+        runs[2].row.backoffs = vec![(78, 0.03)];
+        let refs: Vec<&RunRecord> = runs.iter().collect();
+        let agg = Aggregate::of("PINN (SGD)".into(), Some(cell.clone()), 3, &refs);
+        assert_eq!(agg.flown, 2);
+        assert_eq!(agg.status(), "2 ok, 1 plateau (2 backed off, epochs 78-424)");
     }
 
     #[test]

@@ -126,9 +126,9 @@ pub enum Outcome {
     NoStableRate,
     /// The flight stopped (a non-finite state).
     FlightFailed,
-    /// Trained without diverging but stuck: its plan moves less than [`PLATEAU_MOTION_RATIO`] of
-    /// the reference's distance (a hover plan). Flown and recorded, but kept out of the means and
-    /// counted like a divergence.
+    /// Trained without diverging but stuck: its plan travels less than [`PLATEAU_MOTION_RATIO`]
+    /// of the reference's path (it stands still or parks at a fixed point). Flown and recorded,
+    /// but kept out of the means and counted like a divergence.
     Plateau,
 }
 
@@ -719,7 +719,7 @@ impl Bench<'_> {
         let (outcome, status, metrics, crash, estimation, record) = match flight {
             Ok(f) if plan_err.motion_ratio < PLATEAU_MOTION_RATIO => {
                 let status = format!(
-                    "plateau: the plan moves {:.1} % of the reference's distance (best loss {:.4e} at epoch {})",
+                    "plateau: the plan travels {:.1} % of the reference's path (best loss {:.4e} at epoch {})",
                     100.0 * plan_err.motion_ratio,
                     t.best.0,
                     t.best.1
