@@ -24,7 +24,8 @@ export RAYON_NUM_THREADS=1
 echo "| recipe | seed | time to target | total | position MAE | roll/pitch MAE |"
 echo "| --- | --- | --- | --- | --- | --- |"
 for s in $SEEDS; do
-  # The tuned default of configs/star.toml: 3 x 64, N = 128, Adam 1500 epochs, then L-BFGS.
+  # The recipe of configs/star.toml: 3 x 64, N = 128, Adam 1500 epochs, then L-BFGS (star.toml
+  # caps it at 4000 iterations; 6000 here, so that a seed that needs more than the cap shows).
   taskset -c 0 "$ex" depth=3 width=64 points=128 adam=1500 lbfgs=6000 memory=10 check=50 seed="$s" \
     2>/dev/null | tee -a "$OUT/rust.txt" | sed -n 1p
 done

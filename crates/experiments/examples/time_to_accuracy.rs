@@ -7,13 +7,14 @@
 //! Run (one core; `key=value` arguments, defaults shown):
 //!
 //!     RAYON_NUM_THREADS=1 cargo run --release -p experiments --example time_to_accuracy -- \
-//!         depth=6 width=128 points=256 adam=10000 lr=1e-3 lbfgs=0 memory=20 check=250 seed=0 \
+//!         depth=6 width=128 points=256 adam=10000 lr=1e-3 lbfgs=0 memory=10 check=250 seed=0 \
 //!         pos_mm=1 att_mrad=4.5 stop=1
 //!
 //! `adam` epochs of Adam decaying exponentially from `lr` to `lr / 10`, keeping the lowest-loss
 //! weights; then `lbfgs` L-BFGS iterations in f64 from them; `check` is the number of epochs (or
-//! L-BFGS evaluations) between checks; `stop=1` ends at the first check that meets the target.
-//! `scripts/time-to-accuracy.sh` runs the recipes of docs/pinn.md beside the JAX reference.
+//! L-BFGS evaluations) between checks; `stop=1` skips the L-BFGS stage when Adam already met the
+//! target (the checks stop at the first success either way; the stage then runs to its end).
+//! `ci/time-to-accuracy.sh` runs the recipes of docs/pinn.md beside the JAX reference.
 
 use std::collections::HashMap;
 use std::time::{Duration, Instant};
@@ -64,7 +65,7 @@ fn main() {
     let (adam_epochs, lr, lbfgs) =
         (get("adam", 10_000.0) as usize, get("lr", 1e-3), get("lbfgs", 0.0) as usize);
     let (memory, check, seed) =
-        (get("memory", 20.0) as usize, get("check", 250.0) as usize, get("seed", 0.0) as u64);
+        (get("memory", 10.0) as usize, get("check", 250.0) as usize, get("seed", 0.0) as u64);
     let (pos_target, att_target, stop_early) =
         (get("pos_mm", 1.0) * 1e-3, get("att_mrad", 4.5) * 1e-3, get("stop", 1.0) != 0.0);
 
@@ -137,7 +138,7 @@ fn main() {
             reached = Some((clock.seconds(), "lbfgs", out.evaluations, e));
         }
         eprintln!(
-            "L-BFGS: {} iterations, {} evaluations, loss {:.4e}, {}",
+            "L-BFGS: {:?} iterations, {} evaluations, loss {:.4e}, {}",
             out.iterations, out.evaluations, out.loss, out.stop
         );
         last = Some(e);

@@ -143,7 +143,7 @@ impl Default for RunConfig {
             sweep_lr: [1e-7, 1e-3],
             sweep_per_decade: 2,
             sweep_epochs: 200,
-            backoffs: 3,
+            backoffs: 0,
             lbfgs_iters: 0,
             lbfgs_memory: 10,
         }

@@ -455,6 +455,14 @@ impl Grid {
         };
         positive("width", g.width)?;
         positive("seeds", g.seeds)?;
+        // The tables compare the optimizers alone.
+        if cfg.run.lbfgs_iters > 0 {
+            return Err(GridError::invalid(
+                "run.lbfgs_iters".into(),
+                cfg.run.lbfgs_iters.to_string(),
+                "0 in a grid: its tables compare the optimizers alone (an L-BFGS stage is for `quadpinn run`)".into(),
+            ));
+        }
         // Each cell's training within the machine's means, and the grid within a count of units
         // that a directory of records and one report can hold.
         if g.width > MAX_WIDTH || g.depths.iter().any(|&d| d > MAX_DEPTH) {
@@ -640,9 +648,9 @@ impl Grid {
                 let Some(lr) = sweeps.get(&key).expect("the sweeps run first").largest_stable else {
                     return Ok(no_stable_rate(kind, r, 0.0));
                 };
-                // Every optimizer alike: constant at its swept rate (Adam too: measured no worse
-                // than its decaying schedule, docs/reproduction.md), no L-BFGS stage.
-                Training { schedule: Schedule::Constant, lbfgs: None, ..Training::tuned(kind, lr, r, seed) }
+                // Every optimizer alike: constant at its swept rate (Adam too: on the tanh 6 x 128
+                // cell its decaying schedule was not better, docs/reproduction.md).
+                Training { schedule: Schedule::Constant, ..Training::tuned(kind, lr, r, seed) }
             }
         };
         Ok(self.bench().pinn(&opts, &training, &mut |_, _| {})?)

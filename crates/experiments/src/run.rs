@@ -178,9 +178,9 @@ pub struct RunRow {
     /// Back-offs of a tuned training: the epoch of each divergence and the rate from then on.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub backoffs: Vec<(usize, f64)>,
-    /// Loss-and-gradient evaluations of an L-BFGS stage (0: none).
-    #[serde(default, skip_serializing_if = "is_zero")]
-    pub lbfgs_evaluations: usize,
+    /// The L-BFGS stage after the optimizer, if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lbfgs: Option<LbfgsRecord>,
     /// The flown trajectory.
     #[serde(skip)]
     pub record: Option<Trajectory>,
@@ -193,8 +193,15 @@ fn ideal() -> String {
     "ideal".into()
 }
 
-fn is_zero(n: &usize) -> bool {
-    *n == 0
+/// What an L-BFGS stage did (`pinn_core::RefineOutcome` without the weights).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LbfgsRecord {
+    /// Iterations (absent when the line search gave up: argmin returns no count then).
+    pub iterations: Option<usize>,
+    /// Loss-and-gradient evaluations.
+    pub evaluations: usize,
+    /// Why it stopped.
+    pub stop: String,
 }
 
 impl RunRow {
@@ -224,7 +231,7 @@ impl RunRow {
             estimation: None,
             timing: Timing { train_s, flight_s: 0.0 },
             backoffs: Vec::new(),
-            lbfgs_evaluations: 0,
+            lbfgs: None,
             record: None,
             weights: None,
         }
@@ -381,6 +388,46 @@ pub fn check_training_size(epochs: usize, points: usize, hidden: &[usize]) -> Re
     Ok(())
 }
 
+/// Checks an L-BFGS stage (`run.lbfgs_iters`, `run.lbfgs_memory`) against the machine, as
+/// [`check_training_size`] does the optimizer's epochs: its memory (the f64 network's buffers, two
+/// f64 copies of the parameters per remembered pair and a few more for the iterate, its gradient
+/// and the best point) and its work (an evaluation in f64 costs about 2.5 f32 epochs; the line
+/// search evaluates about 1.05 times per iteration, bounded here by 2).
+pub fn check_lbfgs_size(
+    iters: usize,
+    memory: usize,
+    points: usize,
+    hidden: &[usize],
+) -> Result<(), RunError> {
+    let bad = |name, value: String, expected: String| Err(RunError::InvalidRun { name, value, expected });
+    let params = parameter_bound(hidden);
+    let neurons: f64 = hidden.iter().map(|&w| w as f64).sum();
+    let widest = hidden.iter().copied().max().unwrap_or(0) as f64;
+    let bytes = 8.0 * (6.0 * 3.0 * points as f64 * (neurons + widest) + (2.0 * memory as f64 + 8.0) * params);
+    if bytes > MAX_TRAINING_BYTES {
+        return bad(
+            "lbfgs_memory",
+            memory.to_string(),
+            format!(
+                "an L-BFGS stage of at most {:.0} GiB: {memory} pairs on hidden {hidden:?} at {points} points would take about {:.1} GiB",
+                MAX_TRAINING_BYTES / (1u64 << 30) as f64,
+                bytes / (1u64 << 30) as f64
+            ),
+        );
+    }
+    let work = 2.0 * 2.5 * iters as f64 * points as f64 * params;
+    if work > MAX_TRAINING_WORK {
+        return bad(
+            "lbfgs_iters",
+            iters.to_string(),
+            format!(
+                "L-BFGS work (2 evaluations of 2.5 epochs per iteration) x points x parameters at most {MAX_TRAINING_WORK:e}: {work:.2e} here"
+            ),
+        );
+    }
+    Ok(())
+}
+
 /// A validated run: the trajectory, the named baseline cascades and the PINN's cascade.
 #[derive(Debug, Clone)]
 pub struct Prepared {
@@ -442,6 +489,9 @@ pub fn prepare(
     }
     if !(1..=MAX_LBFGS_MEMORY).contains(&r.lbfgs_memory) {
         return bad("lbfgs_memory", r.lbfgs_memory.to_string(), &format!("1 to {MAX_LBFGS_MEMORY}"));
+    }
+    if r.lbfgs_iters > 0 {
+        check_lbfgs_size(r.lbfgs_iters, r.lbfgs_memory, r.points, &r.hidden)?;
     }
     let path = Path::new(&cfg.trajectory)?;
     // The rates against the flight's real length, before any work.
@@ -565,7 +615,7 @@ impl Bench<'_> {
             estimation: f.estimation,
             timing: Timing { train_s: 0.0, flight_s: t0.elapsed().as_secs_f64() },
             backoffs: Vec::new(),
-            lbfgs_evaluations: 0,
+            lbfgs: None,
             record: Some(f.record),
             weights: None,
         })
@@ -661,10 +711,24 @@ impl Bench<'_> {
         let out = train(&mut pinn, &opt, init, &cfg, |e, t, _| progress(e + 1, t.total));
         let lr = Some(training.lr);
         let backoffs = out.backoffs.iter().map(|b| (b.epoch, b.scale * training.lr)).collect();
+        // The back-offs' reasons go into the status (the records keep epoch and rate).
+        let backed_off: String = out
+            .backoffs
+            .iter()
+            .map(|b| {
+                format!(
+                    "; backed off at epoch {} ({}) to lr {:.2e}",
+                    b.epoch,
+                    b.reason,
+                    b.scale * training.lr
+                )
+            })
+            .collect();
         if let TrainStop::Diverged { epoch, .. } = &out.stop {
             // Recorded as diverged: no plan is flown from a run that diverged.
             let train_s = t0.elapsed().as_secs_f64();
-            let mut row = RunRow::unflown(model, Outcome::Diverged, out.stop.to_string(), lr, train_s);
+            let status = format!("{}{backed_off}", out.stop);
+            let mut row = RunRow::unflown(model, Outcome::Diverged, status, lr, train_s);
             row.epochs_run = *epoch;
             row.best_loss = out.best.0.is_finite().then_some(out.best);
             row.backoffs = backoffs;
@@ -679,23 +743,43 @@ impl Bench<'_> {
             t0,
             seed: training.seed,
         };
-        match training.lbfgs {
-            None => self.fly_trained(trained, &pinn, &out.params, 0),
+        let mut row = match training.lbfgs {
+            None => self.fly_trained(trained, &pinn, &out.params, None)?,
             Some(l) => {
                 let mut pinn64 = build::<f64>(self.vehicle, self.path, opts)?;
                 let init = out.params.iter().map(|&p| f64::from(p)).collect();
                 let e = training.epochs;
-                // Progress counts iterations on from the epochs (a line search may evaluate more often).
+                // Progress counts evaluations on from the epochs, up to the bar's end (a line
+                // search may evaluate more often than it iterates).
                 let refined = refine(&mut pinn64, init, &l, |n, loss, _| {
                     if n <= l.iterations {
                         progress(e + n, loss)
                     }
-                })?;
-                let best =
-                    if refined.loss < out.best.0 { (refined.loss, e + refined.iterations) } else { out.best };
-                self.fly_trained(Trained { best, ..trained }, &pinn64, &refined.params, refined.evaluations)
+                });
+                match refined {
+                    Ok(r) => {
+                        // The best loss's "epoch" in the L-BFGS stage: the epochs, then the evaluation.
+                        let best =
+                            if r.loss < out.best.0 { (r.loss, e + r.best_evaluation) } else { out.best };
+                        let record = LbfgsRecord {
+                            iterations: r.iterations,
+                            evaluations: r.evaluations,
+                            stop: r.stop,
+                        };
+                        self.fly_trained(Trained { best, ..trained }, &pinn64, &r.params, Some(record))?
+                    }
+                    // A refinement that cannot start loses nothing: the optimizer's weights fly.
+                    Err(err) => {
+                        let mut row = self.fly_trained(trained, &pinn, &out.params, None)?;
+                        row.status =
+                            format!("{}; L-BFGS not run ({err}): the optimizer's weights flew", row.status);
+                        row
+                    }
+                }
             }
-        }
+        };
+        row.status += &backed_off;
+        Ok(row)
     }
 
     /// Flies trained weights as the PINN controller: the row of [`Bench::pinn`].
@@ -704,7 +788,7 @@ impl Bench<'_> {
         t: Trained,
         pinn: &pinn_core::Pinn<F, pinn_core::QuadLoss>,
         params: &[F],
-        lbfgs_evaluations: usize,
+        lbfgs: Option<LbfgsRecord>,
     ) -> Result<RunRow, RunError> {
         let train_s = t.t0.elapsed().as_secs_f64();
         let plan_err = plan_errors(pinn, params, self.vehicle, self.path, 1.0 / self.sim.tick_hz);
@@ -743,7 +827,7 @@ impl Bench<'_> {
             estimation,
             timing: Timing { train_s, flight_s: t1.elapsed().as_secs_f64() },
             backoffs: t.backoffs,
-            lbfgs_evaluations,
+            lbfgs,
             record,
             weights,
         })
@@ -779,8 +863,9 @@ fn baseline_kind(name: &str, controller: &AnyController) -> &'static str {
 
 /// A row for an optimizer whose sweep found no stable rate.
 pub fn no_stable_rate(optimizer: RunOptimizer, r: &RunConfig, train_s: f64) -> RunRow {
+    let refine = if r.lbfgs_iters > 0 { " + L-BFGS" } else { "" };
     RunRow::unflown(
-        format!("PINN ({})", optimizer.label()),
+        format!("PINN ({}{refine})", optimizer.label()),
         Outcome::NoStableRate,
         format!(
             "no stable learning rate in [{:e}, {:e}] over {} epochs",

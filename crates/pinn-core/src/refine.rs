@@ -4,8 +4,11 @@
 //! The PINN literature's usual recipe is a first-order warm start (Adam) followed by L-BFGS: Adam
 //! finds the basin, L-BFGS, using curvature from the last `memory` gradient differences, then
 //! converges within it far faster than a first-order method at a decayed rate. Every iteration
-//! needs one or more loss-and-gradient evaluations (the line search's trial points); the loss
-//! never rises from one iteration to the next (the strong Wolfe conditions hold at each step).
+//! needs one or more loss-and-gradient evaluations (the line search's trial points). What is
+//! returned is the lowest-loss point evaluated, whatever happened after it: the line search may
+//! accept a step without the strong Wolfe conditions at its unusual exits, and it gives up (an
+//! error in argmin) at a trial point whose loss is not finite; both end the refinement with the
+//! best point so far and say why.
 //!
 //! ```
 //! use pinn_core::{refine, Activation, Head, LbfgsConfig, Mlp, MlpConfig, Pinn, QuadLoss, QuadModel, QuadWeights, LossKind};
@@ -52,20 +55,22 @@ pub struct LbfgsConfig {
 
 impl Default for LbfgsConfig {
     fn default() -> Self {
-        Self { iterations: 1000, memory: 20, tol_grad: 1e-10, tol_cost: 0.0 }
+        Self { iterations: 1000, memory: 10, tol_grad: 1e-10, tol_cost: 0.0 }
     }
 }
 
 /// What [`refine`] returns.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RefineOutcome {
-    /// The lowest-loss parameters found.
+    /// The lowest-loss parameters evaluated.
     pub params: Vec<f64>,
     /// Their loss.
     pub loss: f64,
-    /// Iterations run.
-    pub iterations: usize,
-    /// Loss-and-gradient evaluations (each costs about one epoch).
+    /// The evaluation that found them (0: the initial point).
+    pub best_evaluation: usize,
+    /// Iterations run (`None` when the line search gave up: argmin then returns no state).
+    pub iterations: Option<usize>,
+    /// Loss-and-gradient evaluations (each costs about one epoch), the initial point's included.
     pub evaluations: usize,
     /// Why it stopped, in argmin's words.
     pub stop: String,
@@ -76,6 +81,8 @@ pub struct RefineOutcome {
 struct Objective<'a, R, P> {
     pinn: RefCell<&'a mut Pinn<f64, R>>,
     last: RefCell<(Vec<f64>, Vec<f64>, f64)>,
+    /// The lowest loss evaluated, its evaluation and parameters.
+    best: &'a RefCell<(f64, usize, Vec<f64>)>,
     evaluations: &'a Cell<usize>,
     progress: RefCell<P>,
 }
@@ -89,10 +96,16 @@ impl<R: Residual, P: FnMut(usize, f64, &[f64])> Objective<'_, R, P> {
             p.extend_from_slice(params);
             g.resize(params.len(), 0.0);
             *l = self.pinn.borrow_mut().loss_and_grad(params, g).total;
-            self.evaluations.set(self.evaluations.get() + 1);
-            (self.progress.borrow_mut())(self.evaluations.get(), *l, p);
+            let k = self.evaluations.get();
+            let mut best = self.best.borrow_mut();
+            if *l < best.0 {
+                *best = (*l, k, p.clone());
+            }
+            self.evaluations.set(k + 1);
+            (self.progress.borrow_mut())(k + 1, *l, p);
         }
-        // A non-finite trial point is a step too long; the line search shortens it.
+        // A non-finite loss is reported as infinite: argmin's line search then gives up, and the
+        // refinement ends with the best point so far.
         Ok(if last.2.is_finite() { last.2 } else { f64::INFINITY })
     }
 }
@@ -115,10 +128,11 @@ impl<R: Residual, P: FnMut(usize, f64, &[f64])> Gradient for Objective<'_, R, P>
 }
 
 /// Refines `init` with L-BFGS on `pinn`'s loss. `progress(evaluation, loss, params)` is called
-/// after every loss-and-gradient evaluation (line-search trials included).
+/// after every loss-and-gradient evaluation (the initial point is evaluation 1; line-search trials
+/// included).
 ///
-/// Errors: an initial point whose loss is not finite, or argmin's own error (reported with its
-/// message).
+/// Errors: an initial point whose loss is not finite, or settings argmin refuses. A line search
+/// that gives up is not an error: the best point so far is returned with the reason in `stop`.
 pub fn refine<R: Residual>(
     pinn: &mut Pinn<f64, R>,
     init: Vec<f64>,
@@ -127,9 +141,11 @@ pub fn refine<R: Residual>(
 ) -> Result<RefineOutcome, PinnError> {
     let n = init.len();
     let evaluations = Cell::new(0);
+    let best = RefCell::new((f64::INFINITY, 0, Vec::new()));
     let objective = Objective {
         pinn: RefCell::new(pinn),
         last: RefCell::new((Vec::with_capacity(n), vec![0.0; n], f64::NAN)),
+        best: &best,
         evaluations: &evaluations,
         progress: RefCell::new(progress),
     };
@@ -143,19 +159,22 @@ pub fn refine<R: Residual>(
         .map_err(fail)?
         .with_tolerance_cost(cfg.tol_cost)
         .map_err(fail)?;
-    let result = Executor::new(objective, solver)
+    let run = Executor::new(objective, solver)
         .configure(|s| s.param(init).max_iters(cfg.iterations as u64))
         .timer(false)
-        .run()
-        .map_err(fail)?;
-    let state = result.state();
-    let stop = match state.get_termination_reason() {
-        Some(TerminationReason::MaxItersReached) => "iteration limit".to_string(),
-        Some(r) => r.text().to_string(),
-        None => "running".to_string(),
+        .run();
+    let (iterations, stop) = match run {
+        Ok(result) => {
+            let state = result.state();
+            let stop = match state.get_termination_reason() {
+                Some(TerminationReason::MaxItersReached) => "iteration limit".to_string(),
+                Some(r) => r.text().to_string(),
+                None => "running".to_string(),
+            };
+            (Some(state.get_iter() as usize), stop)
+        }
+        Err(e) => (None, format!("the line search gave up: {e}")),
     };
-    let iterations = state.get_iter() as usize;
-    let loss = state.get_best_cost();
-    let params = state.get_best_param().cloned().ok_or_else(|| PinnError::Refine("no parameters".into()))?;
-    Ok(RefineOutcome { params, loss, iterations, evaluations: evaluations.get(), stop })
+    let (loss, best_evaluation, params) = best.into_inner();
+    Ok(RefineOutcome { params, loss, best_evaluation, iterations, evaluations: evaluations.get(), stop })
 }

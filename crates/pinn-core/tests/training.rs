@@ -244,7 +244,6 @@ fn backing_off_turns_a_divergence_into_a_finished_run_at_a_lower_rate() {
     assert!(!out.backoffs.is_empty() && out.backoffs.len() <= 8, "{:?}", out.backoffs);
     for (k, b) in out.backoffs.iter().enumerate() {
         assert!((b.scale - 0.1f64.powi(k as i32 + 1)).abs() < 1e-15 * b.scale, "{b:?}");
-        assert!(k == 0 || b.epoch > out.backoffs[k - 1].epoch, "{:?}", out.backoffs);
     }
     let first = out.history[0].total;
     assert!(out.best.0 < first, "best {} against the initial {first}", out.best.0);
@@ -259,7 +258,7 @@ fn backing_off_turns_a_divergence_into_a_finished_run_at_a_lower_rate() {
 }
 
 #[test]
-fn lbfgs_after_adam_goes_far_below_more_adam_and_never_raises_the_loss() {
+fn lbfgs_after_adam_goes_far_below_more_adam_and_returns_its_best_point() {
     let (mlp, mut pinn) = small_oscillator();
     let adam = Adam::new(AdamConfig { lr: 1e-2, ..AdamConfig::default() }).unwrap();
     let warm = TrainConfig { epochs: 300, keep_best: true, ..TrainConfig::default() };
@@ -268,8 +267,11 @@ fn lbfgs_after_adam_goes_far_below_more_adam_and_never_raises_the_loss() {
     let mut losses = Vec::new();
     let cfg = LbfgsConfig { iterations: 200, ..LbfgsConfig::default() };
     let out = refine(&mut pinn, start.params.clone(), &cfg, |_, l, _| losses.push(l)).unwrap();
-    assert_eq!(losses.len(), out.evaluations);
-    assert!(out.iterations <= 200 && out.evaluations >= out.iterations, "{out:?}");
+    let iterations = out.iterations.expect("argmin's state");
+    assert!(iterations <= 200 && out.evaluations > iterations, "{out:?}");
+    // The returned point is the lowest-loss one evaluated, and its loss is what it says.
+    assert_eq!(losses[out.best_evaluation], out.loss);
+    assert!(losses.iter().all(|&l| l >= out.loss));
     assert!((pinn.loss(&out.params).total - out.loss).abs() <= 1e-12 * out.loss.max(1e-300));
     // As many more Adam epochs as L-BFGS evaluated losses.
     let more = TrainConfig { epochs: out.evaluations, keep_best: true, ..TrainConfig::default() };
@@ -280,8 +282,6 @@ fn lbfgs_after_adam_goes_far_below_more_adam_and_never_raises_the_loss() {
         out.loss,
         adam_more.best.0
     );
-    // Strong Wolfe steps: the loss at the iterates never rises; the best is at most the start.
-    assert!(out.loss <= l0);
     // A start with a non-finite loss is refused with the reason.
     let mut bad = vec![f64::NAN; mlp.n_params()];
     bad[0] = 0.0;

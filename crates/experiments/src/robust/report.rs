@@ -202,7 +202,8 @@ impl Report {
             s += &format!("**{} flights of the study are missing from the directory.**\n\n", self.missing);
         }
         for (name, status) in &self.pinns {
-            if status != "ok" {
+            // A trained PINN's status starts with `ok` (notes may follow: back-offs, L-BFGS).
+            if !status.starts_with("ok") {
                 s += &format!("{name} was not flown: {status}\n\n");
             }
         }
