@@ -339,6 +339,15 @@ pub(crate) fn parameter_bound(hidden: &[usize]) -> f64 {
     sizes.windows(2).map(|w| (w[0] + 1.0) * w[1]).sum()
 }
 
+/// The memory of one training at most, bytes, in f64: three streams (value, two time derivatives)
+/// of activations and their adjoints per neuron and point, a scratch of the widest layer, and
+/// `param_copies` copies of the parameters.
+fn training_bytes(points: usize, hidden: &[usize], param_copies: f64) -> f64 {
+    let widest = hidden.iter().copied().max().unwrap_or(0) as f64;
+    let neurons: f64 = hidden.iter().map(|&w| w as f64).sum();
+    8.0 * (6.0 * 3.0 * points as f64 * (neurons + widest) + param_copies * parameter_bound(hidden))
+}
+
 /// Checks the size of one training (`run.epochs`, `run.points`, `run.hidden`) against what the
 /// machine can do, before any work: each field alone, then the memory and the work together.
 pub fn check_training_size(epochs: usize, points: usize, hidden: &[usize]) -> Result<(), RunError> {
@@ -357,12 +366,8 @@ pub fn check_training_size(epochs: usize, points: usize, hidden: &[usize]) -> Re
         );
     }
     let params = parameter_bound(hidden);
-    let widest = hidden.iter().copied().max().unwrap_or(0) as f64;
-    let neurons: f64 = hidden.iter().map(|&w| w as f64).sum();
-    // f64 at most: three streams (value, two time derivatives) of activations and their adjoints
-    // per neuron and point, a scratch of the widest layer, and eight copies of the parameters
-    // (gradient, moments, fractional memory, the best weights kept).
-    let bytes = 8.0 * (6.0 * 3.0 * points as f64 * (neurons + widest) + 8.0 * params);
+    // Eight copies of the parameters: gradient, moments, fractional memory, the best weights kept.
+    let bytes = training_bytes(points, hidden, 8.0);
     if bytes > MAX_TRAINING_BYTES {
         return bad(
             "points",
@@ -401,9 +406,7 @@ pub fn check_lbfgs_size(
 ) -> Result<(), RunError> {
     let bad = |name, value: String, expected: String| Err(RunError::InvalidRun { name, value, expected });
     let params = parameter_bound(hidden);
-    let neurons: f64 = hidden.iter().map(|&w| w as f64).sum();
-    let widest = hidden.iter().copied().max().unwrap_or(0) as f64;
-    let bytes = 8.0 * (6.0 * 3.0 * points as f64 * (neurons + widest) + (2.0 * memory as f64 + 8.0) * params);
+    let bytes = training_bytes(points, hidden, 2.0 * memory as f64 + 8.0);
     if bytes > MAX_TRAINING_BYTES {
         return bad(
             "lbfgs_memory",
