@@ -27,6 +27,7 @@
 //! The crate takes the vehicle constants as plain numbers: it does not depend on the simulator.
 
 pub mod activation;
+pub mod dense;
 pub mod dual;
 pub mod error;
 pub mod fastmath;
@@ -37,6 +38,7 @@ pub mod train;
 pub mod weights;
 
 pub use activation::Activation;
+pub use dense::{Dense, DenseConfig, DenseWorkspace};
 pub use error::PinnError;
 pub use loss::{Head, LossKind, LossTerms, QuadLoss, QuadModel, QuadWeights, Residual, Streams};
 pub use mlp::{Mlp, MlpConfig, Workspace};
