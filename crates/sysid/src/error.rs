@@ -15,6 +15,9 @@ pub enum SysIdError {
         /// The allowed range.
         expected: &'static str,
     },
+    /// Several options are out of range (every one is listed).
+    #[error("invalid options:\n{}", .0.iter().map(|e| format!("  - {e}")).collect::<Vec<_>>().join("\n"))]
+    InvalidOptions(Vec<SysIdError>),
     /// Too few usable rows for a fit or a metric.
     #[error("too few usable rows for {what}: {rows} (need at least {needed})")]
     TooFewRows {
@@ -43,6 +46,12 @@ pub enum SysIdError {
         /// The flight's name.
         flight: String,
     },
+    /// The hybrid model's network is invalid.
+    #[error(transparent)]
+    Network(#[from] pinn_core::PinnError),
+    /// The hybrid model's training met a non-finite gradient.
+    #[error("hybrid training {0}")]
+    Diverged(fracgrad::Divergence),
     /// Resampling the log failed.
     #[error(transparent)]
     FlightLog(#[from] flightlog::FlightLogError),

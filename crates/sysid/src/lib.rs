@@ -92,16 +92,20 @@
 pub mod error;
 pub mod eval;
 pub mod fit;
+pub mod hybrid;
 pub mod lstsq;
 pub mod models;
 pub mod signals;
+pub mod vehicle;
 
 pub use error::SysIdError;
 pub use eval::{AttitudeMode, Metrics, TEST_FLIGHTS, TRAIN_FLIGHTS, evaluate, table};
 pub use fit::{FitOptions, Identification, ThrustForm, ThrustTarget, identify};
+pub use hybrid::{Hybrid, HybridConfig, HybridReport, HybridStop, VALIDATION_FLIGHTS, train_hybrid};
 pub use lstsq::{LinearFit, Param, Z_95, solve};
 pub use models::{
     Accel, AccelModel, ConstantVelocity, GRAVITY_M_S2, Identified, Nominal, RotationalCoefficients, State,
     ThrustMap, filtered_thrusts,
 };
 pub use signals::{LagOption, SignalOptions, Signals};
+pub use vehicle::{FieldSource, Source, VehicleFit, VehicleOptions, fit_options_for, to_vehicle};

@@ -186,6 +186,18 @@ impl Signals {
         self.usable.iter().filter(|&&u| u).count()
     }
 
+    /// Reads a flight log in any format [`flightlog::read`] knows (default read options) and
+    /// extracts its signals with [`Signals::from_log`]: what the examples and commands do for
+    /// every file they are given (they open it; this crate does no file IO).
+    ///
+    /// # Errors
+    /// A read error of the log ([`SysIdError::FlightLog`], with its line and column), or any
+    /// error of [`Signals::from_log`].
+    pub fn read(name: &str, reader: impl std::io::Read, opts: &SignalOptions) -> Result<Signals, SysIdError> {
+        let log = flightlog::read(reader, &flightlog::ReadOptions::default())?;
+        Signals::from_log(name, &log, opts)
+    }
+
     /// Extracts the fitting signals of `log` (see the module docs).
     ///
     /// # Errors
