@@ -11,6 +11,7 @@ use quad_dynamics::params::PAPER_VEHICLE_TOML;
 use quad_dynamics::state::idx;
 use quad_dynamics::{AnyIntegrator, DormandPrince, Euler, Rk4, SimOptions, Vehicle};
 
+mod identify;
 mod robust;
 
 /// The bundled rotor command file that `quadpinn simulate` replays by default.
@@ -35,6 +36,8 @@ enum Command {
     Tune(TuneArgs),
     /// The robustness study: every controller under sensors + EKF, turbulence and model mismatch, over many seeds; tables and figures
     Robust(robust::RobustArgs),
+    /// Fit a vehicle to flight logs (thrust map, drag; 95 % intervals; held-out errors) and write it as a vehicle file
+    Identify(identify::IdentifyArgs),
     /// Minimize classical test functions with every optimizer from seeded random starts and print a Markdown table
     Optbench(OptbenchArgs),
 }
@@ -116,6 +119,10 @@ struct RunArgs {
     /// Override the config's training epochs
     #[arg(long)]
     epochs: Option<usize>,
+    /// Vehicle parameters (TOML) the controllers are built for and the plant flies; default: the
+    /// paper's vehicle (compiled in)
+    #[arg(long)]
+    vehicle: Option<PathBuf>,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -156,6 +163,13 @@ struct TuneArgs {
     /// mismatch; seeds 0 and 1) instead of the ideal flight; the ideal-world constraints stay
     #[arg(long)]
     realistic: bool,
+    /// Vehicle parameters (TOML) to tune for; default: the paper's vehicle (compiled in)
+    #[arg(long)]
+    vehicle: Option<PathBuf>,
+    /// The --from file's gains are for the paper's vehicle: rescale its force and torque gains to
+    /// --vehicle's mass and inertia before tuning (control_pid::RawController::rescaled)
+    #[arg(long)]
+    rescale: bool,
 }
 
 #[derive(clap::Args)]
@@ -230,10 +244,17 @@ fn run(cli: Cli) -> Result<()> {
         Command::Fly(args) => fly(args),
         Command::Tune(args) => tune(args),
         Command::Robust(args) => robust::robust(args),
+        Command::Identify(args) => identify::identify_main(args),
     }
 }
 
 /// The text of `path`, or of the embedded default `(name, text)`, with the name to report.
+/// The vehicle file at `path`, validated, or the paper's vehicle (compiled in).
+pub(crate) fn load_vehicle(path: &Option<PathBuf>) -> Result<Vehicle> {
+    let (text, name) = read_or_default(path, ("configs/vehicles/paper.toml", PAPER_VEHICLE_TOML))?;
+    Vehicle::from_toml(&text).with_context(|| format!("vehicle file {name}"))
+}
+
 pub(crate) fn read_or_default(path: &Option<PathBuf>, default: (&str, &str)) -> Result<(String, String)> {
     match path {
         Some(p) => Ok((
@@ -245,10 +266,7 @@ pub(crate) fn read_or_default(path: &Option<PathBuf>, default: (&str, &str)) -> 
 }
 
 fn simulate(args: SimulateArgs) -> Result<()> {
-    let (vehicle_text, vehicle_name) =
-        read_or_default(&args.vehicle, ("configs/vehicles/paper.toml", PAPER_VEHICLE_TOML))?;
-    let vehicle =
-        Vehicle::from_toml(&vehicle_text).with_context(|| format!("vehicle file {vehicle_name}"))?;
+    let vehicle = load_vehicle(&args.vehicle)?;
     let (csv_text, csv_name) =
         read_or_default(&args.rotor_speeds, ("configs/rotor-speeds/demo.csv", DEMO_ROTOR_CSV))?;
     let schedule = parse_rotor_csv(&csv_text, &csv_name)?;
@@ -301,10 +319,7 @@ fn fly(args: FlyArgs) -> Result<()> {
     use experiments::config::{ExperimentConfig, STAR_TOML};
     use experiments::flight::AXES;
     use experiments::trajectory::Path;
-    let (vehicle_text, vehicle_name) =
-        read_or_default(&args.vehicle, ("configs/vehicles/paper.toml", PAPER_VEHICLE_TOML))?;
-    let vehicle =
-        Vehicle::from_toml(&vehicle_text).with_context(|| format!("vehicle file {vehicle_name}"))?;
+    let vehicle = load_vehicle(&args.vehicle)?;
     let (cfg_text, cfg_name) = read_or_default(&args.config, ("configs/star.toml", STAR_TOML))?;
     let cfg =
         ExperimentConfig::from_toml(&cfg_text).with_context(|| format!("experiment config {cfg_name}"))?;
@@ -447,7 +462,10 @@ fn run_main(args: RunArgs) -> Result<()> {
     if let Some(e) = args.epochs {
         cfg.run.epochs = e;
     }
-    let vehicle = Vehicle::paper();
+    let (vehicle_text, vehicle_name) =
+        read_or_default(&args.vehicle, ("configs/vehicles/paper.toml", PAPER_VEHICLE_TOML))?;
+    let vehicle =
+        Vehicle::from_toml(&vehicle_text).with_context(|| format!("vehicle file {vehicle_name}"))?;
     let read = |name: &str| if name.ends_with(".toml") { std::fs::read_to_string(name).ok() } else { None };
     // Every check before any work starts.
     prepare(&cfg, &vehicle, &read).with_context(|| format!("experiment config {cfg_name}"))?;
@@ -515,6 +533,7 @@ fn run_main(args: RunArgs) -> Result<()> {
     print!("{table}");
     let meta = serde_json::json!({
         "config": cfg_name,
+        "vehicle": vehicle_name,
         "seed": cfg.run.seed,
         "git_revision": revision,
         "started_unix_s": started,
@@ -527,7 +546,7 @@ fn run_main(args: RunArgs) -> Result<()> {
         &format!(
             "# quadpinn run {started}
 
-config {cfg_name}, seed {}, git {revision}
+config {cfg_name}, vehicle {vehicle_name}, seed {}, git {revision}
 
 {table}",
             cfg.run.seed
@@ -536,6 +555,7 @@ config {cfg_name}, seed {}, git {revision}
     write_text("metrics.csv", &csv(&rows))?;
     write_text("metrics.json", &serde_json::to_string_pretty(&meta)?)?;
     write_text("config.toml", &toml::to_string(&cfg).context("serializing the resolved config")?)?;
+    write_text("vehicle.toml", &vehicle_text)?;
     for r in &rows {
         if let Some(rec) = &r.record {
             save_trajectory_csv(&dir.join("trajectories").join(format!("{}.csv", slug(&r.model))), rec)?;
@@ -612,7 +632,7 @@ fn tune(args: TuneArgs) -> Result<()> {
     if args.max_evals == 0 {
         bail!("`--max-evals` = 0 is invalid: expected at least 1");
     }
-    let vehicle = Vehicle::paper();
+    let vehicle = load_vehicle(&args.vehicle)?;
     let (cfg_text, cfg_name) = read_or_default(&args.config, ("configs/star.toml", STAR_TOML))?;
     let cfg =
         ExperimentConfig::from_toml(&cfg_text).with_context(|| format!("experiment config {cfg_name}"))?;
@@ -622,6 +642,7 @@ fn tune(args: TuneArgs) -> Result<()> {
         std::fs::read_to_string(&args.from).with_context(|| format!("reading {}", args.from.display()))?;
     let start = RawController::from_toml(&text)
         .with_context(|| format!("controller file {}", args.from.display()))?;
+    let start = if args.rescale { start.rescaled(&Vehicle::paper(), &vehicle) } else { start };
     control_pid::AnyController::new(start.clone(), &vehicle, 1.0 / opts.tick_hz)
         .with_context(|| format!("controller file {}", args.from.display()))?;
     let cascade_knobs = match args.knobs {

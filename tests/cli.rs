@@ -375,3 +375,52 @@ fn robust_runs_a_study_resumes_it_and_writes_its_report() {
     );
     assert!(!dir.join("x").exists());
 }
+
+const SLICE: &str = "crates/flightlog/tests/data/nanobench_B2_circle_medium_rep1_lines176-745.csv";
+
+#[test]
+fn identify_writes_a_vehicle_file_that_the_other_commands_fly() {
+    let dir = scratch("identify");
+    let out = dir.join("cf.toml");
+    let log = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(SLICE);
+    let o = quadpinn(&[
+        "identify",
+        log.to_str().unwrap(),
+        "--test",
+        log.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let printed = String::from_utf8_lossy(&o.stdout);
+    assert!(printed.contains("d_h") && printed.contains("95 % intervals"), "{printed}");
+    assert!(printed.contains("identified") && printed.contains("constant velocity"), "{printed}");
+    let text = std::fs::read_to_string(&out).unwrap();
+    assert!(
+        text.contains("# Identified by `quadpinn identify`")
+            && text.contains("rotors.speed_max_rad_s (identified)")
+    );
+    let traj = dir.join("t.csv");
+    let o = quadpinn(&[
+        "simulate",
+        "--vehicle",
+        out.to_str().unwrap(),
+        "--duration",
+        "1",
+        "--out",
+        traj.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "the identified vehicle is a vehicle file: {}", stderr(&o));
+
+    // At 1 V the identified rotors cannot carry the vehicle: refused, nothing written.
+    let low = dir.join("low.toml");
+    expect_error(
+        &["identify", log.to_str().unwrap(), "--vbat-v=1.0", "--out", low.to_str().unwrap()],
+        &["thrust map", "hover"],
+    );
+    assert!(!low.exists());
+    // A log without the rotor commands names the missing columns.
+    let bad = dir.join("bad.csv");
+    std::fs::write(&bad, "t,x,y,z\n0,0,0,0\n0.01,0,0,0\n").unwrap();
+    expect_error(&["identify", bad.to_str().unwrap()], &["bad.csv", "line 1", "lacks", "u1"]);
+}

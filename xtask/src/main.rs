@@ -49,6 +49,10 @@ struct AblateArgs {
     /// Results directory
     #[arg(long, default_value = "results/ablation")]
     out: PathBuf,
+    /// Vehicle file (TOML) every run is built for and flies; recorded in --out as vehicle.toml
+    /// [default: the paper's vehicle, compiled in]
+    #[arg(long)]
+    vehicle: Option<PathBuf>,
 }
 
 #[derive(clap::Args)]
@@ -91,8 +95,19 @@ fn run_ablate(args: AblateArgs) -> Result<()> {
         cfg.run.epochs = e as usize;
     }
     let read = |c: &str| if c.ends_with(".toml") { std::fs::read_to_string(c).ok() } else { None };
-    let grid = Grid::new(cfg, quad_dynamics::Vehicle::paper(), &read)
-        .with_context(|| format!("grid file {name}"))?;
+    let (vehicle_text, vehicle_name) = match &args.vehicle {
+        Some(p) => (
+            std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?,
+            p.display().to_string(),
+        ),
+        None => {
+            (quad_dynamics::params::PAPER_VEHICLE_TOML.to_string(), "configs/vehicles/paper.toml".to_string())
+        }
+    };
+    let vehicle = quad_dynamics::Vehicle::from_toml(&vehicle_text)
+        .with_context(|| format!("vehicle file {vehicle_name}"))?;
+    let grid = Grid::new(cfg, vehicle, &read).with_context(|| format!("grid file {name}"))?;
+    experiments::grid::claim_vehicle(&args.out, &vehicle_text)?;
     let jobs =
         args.jobs.map_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()), |j| j as usize);
     let opts = AblateOptions { jobs, shard: args.shard, resume: args.resume, out: args.out.clone() };

@@ -69,6 +69,49 @@ impl RawController {
         }
     }
 
+    /// The same controller for another vehicle of like layout: the gains whose outputs are forces
+    /// or torques scale with the mass and inertia, so that every loop keeps its bandwidth.
+    ///
+    /// Cascade: the velocity loop's `kp`, `ki`, `kd` (and output limit) times `m_to / m_from`, the
+    /// rate loop's per axis times `J_to / J_from`. LQR: the thrust weight times
+    /// `(m_from / m_to)^2`, the torque weights times `(J_from / J_to)^2` (Bryson's rule: the same
+    /// largest acceleration). SE(3): unchanged (its gains are per unit mass and inertia). The
+    /// provenance records the rescaling.
+    pub fn rescaled(&self, from: &Vehicle, to: &Vehicle) -> RawController {
+        let m = to.mass_kg / from.mass_kg;
+        let j = to.inertia.component_div(&from.inertia);
+        let mut out = self.clone();
+        match &mut out {
+            Self::Cascade(r) => {
+                let scale = |l: &mut crate::cascade::RawLoop, f: [f64; 3]| {
+                    for i in 0..3 {
+                        l.kp[i] *= f[i];
+                        l.ki[i] *= f[i];
+                        l.kd[i] *= f[i];
+                        if let Some(lim) = &mut l.output_limit {
+                            lim[i] *= f[i];
+                        }
+                    }
+                };
+                scale(&mut r.velocity, [m; 3]);
+                scale(&mut r.rate, [j.x, j.y, j.z]);
+            }
+            Self::Se3(_) => {}
+            Self::Lqr(r) => {
+                r.weights.thrust /= m * m;
+                for i in 0..3 {
+                    r.weights.torque[i] /= j[i] * j[i];
+                }
+            }
+        }
+        let (_, provenance) = out.label_mut();
+        *provenance = format!(
+            "{provenance}; rescaled from vehicle {:?} to {:?} (mass x {m:.4e}, inertia x [{:.4e}, {:.4e}, {:.4e}])",
+            from.name, to.name, j.x, j.y, j.z
+        );
+        out
+    }
+
     /// Its `name` and `provenance`, to be filled in by whoever writes the file.
     pub fn label_mut(&mut self) -> (&mut String, &mut String) {
         match self {
@@ -204,5 +247,35 @@ mod tests {
         assert_eq!(RawController::from_toml(&cascade.to_toml()).unwrap(), cascade);
         let err = RawController::from_toml("controller = \"mpc\"\n").unwrap_err().to_string();
         assert!(err.contains("mpc") && err.contains("se3") && err.contains("lqr"), "{err}");
+    }
+
+    #[test]
+    fn rescaling_scales_the_force_and_torque_gains_and_goes_back() {
+        let paper = Vehicle::paper();
+        let mut small = paper.clone();
+        small.name = "small".into();
+        small.mass_kg *= 0.5;
+        small.inertia = small.inertia.component_mul(&nalgebra::Vector3::new(0.1, 0.2, 0.4));
+        let pid = RawController::from_toml(crate::cascade::REFERENCE_PID_TOML).unwrap();
+        let RawController::Cascade(a) = &pid else { unreachable!() };
+        let RawController::Cascade(b) = pid.rescaled(&paper, &small) else { unreachable!() };
+        assert_eq!(b.position.kp, a.position.kp, "the position loop commands velocities");
+        assert_eq!(b.attitude.kp, a.attitude.kp, "the attitude loop commands rates");
+        assert_eq!(b.velocity.kp[0], 0.5 * a.velocity.kp[0]);
+        assert_eq!(b.velocity.kd[2], 0.5 * a.velocity.kd[2]);
+        assert!((b.rate.kp[1] - 0.2 * a.rate.kp[1]).abs() < 1e-15);
+        assert!((b.rate.kd[2] - 0.4 * a.rate.kd[2]).abs() < 1e-15);
+        assert!(b.provenance.contains("rescaled"), "{}", b.provenance);
+        let back = RawController::Cascade(b).rescaled(&small, &paper);
+        let RawController::Cascade(c) = back else { unreachable!() };
+        for i in 0..3 {
+            assert!((c.rate.kp[i] - a.rate.kp[i]).abs() < 1e-12 * a.rate.kp[i].abs().max(1.0));
+            assert!((c.velocity.kp[i] - a.velocity.kp[i]).abs() < 1e-12 * a.velocity.kp[i]);
+        }
+        let lqr =
+            RawController::from_toml(include_str!("../../../configs/controllers/lqr-start.toml")).unwrap();
+        let RawController::Lqr(l) = lqr.rescaled(&paper, &small) else { unreachable!() };
+        assert!((l.weights.thrust - 0.25 * 4.0).abs() < 1e-12, "{}", l.weights.thrust);
+        assert!((l.weights.torque[0] - 100.0 * 100.0).abs() < 1e-6, "{}", l.weights.torque[0]);
     }
 }

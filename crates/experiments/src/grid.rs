@@ -190,6 +190,14 @@ pub enum GridError {
         /// The directory.
         dir: PathBuf,
     },
+    /// The output directory holds the runs of another vehicle.
+    #[error(
+        "{dir} holds the runs of another vehicle (its vehicle.toml, or the paper's vehicle when it has none, differs from this one): use the same --vehicle or another --out"
+    )]
+    DifferentVehicle {
+        /// The directory.
+        dir: PathBuf,
+    },
     /// Results exist and `resume` was not asked for.
     #[error(
         "{dir} already holds {count} finished runs of this shard: pass --resume to keep them and run the rest, or choose another --out"
@@ -800,6 +808,33 @@ pub fn ablate(
     })
 }
 
+/// The vehicle file a results directory's runs were flown with: its `vehicle.toml`, or the
+/// paper's vehicle when it has none (directories of the paper's vehicle hold no file, as before
+/// a grid could fly another).
+pub fn dir_vehicle(dir: &FsPath) -> Result<String, GridError> {
+    match std::fs::read_to_string(dir.join("vehicle.toml")) {
+        Ok(text) => Ok(text),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            Ok(quad_dynamics::params::PAPER_VEHICLE_TOML.to_string())
+        }
+        Err(e) => Err(e.into()),
+    }
+}
+
+/// Makes `dir` the results directory of a grid flown with the vehicle file `text`: refuses a
+/// directory that holds runs of another vehicle, and writes `vehicle.toml` unless the vehicle is
+/// the paper's.
+pub fn claim_vehicle(dir: &FsPath, text: &str) -> Result<(), GridError> {
+    let used = dir.join("grid.toml").exists() || dir.join("vehicle.toml").exists();
+    if used && dir_vehicle(dir)? != text {
+        return Err(GridError::DifferentVehicle { dir: dir.to_path_buf() });
+    }
+    if text != quad_dynamics::params::PAPER_VEHICLE_TOML && !dir.join("vehicle.toml").exists() {
+        write_bytes(&dir.join("vehicle.toml"), text.as_bytes())?;
+    }
+    Ok(())
+}
+
 /// Reads every run record and sweep of a results directory (files of other kinds, such as
 /// temporaries of a killed grid, are ignored).
 pub fn load(dir: &FsPath) -> Result<(GridConfig, Vec<RunRecord>, Vec<SweepRecord>), GridError> {
@@ -817,6 +852,29 @@ pub fn load(dir: &FsPath) -> Result<(GridConfig, Vec<RunRecord>, Vec<SweepRecord
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_results_directory_holds_the_runs_of_one_vehicle() {
+        let dir = std::env::temp_dir().join(format!("quadpinn-grid-vehicle-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let paper = quad_dynamics::params::PAPER_VEHICLE_TOML;
+        let other = paper.replace("mass_kg = 1.2", "mass_kg = 1.3");
+        // The paper's vehicle leaves no file (directories from before --vehicle stay valid).
+        claim_vehicle(&dir, paper).unwrap();
+        assert!(!dir.join("vehicle.toml").exists());
+        // Once the directory holds a grid, it is the paper's vehicle's.
+        write_bytes(&dir.join("grid.toml"), b"x").unwrap();
+        assert!(matches!(claim_vehicle(&dir, &other), Err(GridError::DifferentVehicle { .. })));
+        claim_vehicle(&dir, paper).unwrap();
+        // Another vehicle in a fresh directory is recorded, and then only it is accepted.
+        let dir2 = dir.join("other");
+        claim_vehicle(&dir2, &other).unwrap();
+        assert_eq!(dir_vehicle(&dir2).unwrap(), other);
+        claim_vehicle(&dir2, &other).unwrap();
+        let err = claim_vehicle(&dir2, paper).unwrap_err().to_string();
+        assert!(err.contains("another vehicle"), "{err}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     #[test]
     fn a_grid_takes_conditions_and_an_ideal_one_writes_none() {

@@ -220,7 +220,13 @@ pub fn build(dirs: &[PathBuf]) -> Result<Report, GridError> {
     }
     let cfg = cfg.ok_or_else(|| std::io::Error::other("no result directory given"))?;
     let read = |c: &str| if c.ends_with(".toml") { std::fs::read_to_string(c).ok() } else { None };
-    let vehicle = Vehicle::paper();
+    let vehicle_text = crate::grid::dir_vehicle(&dirs[0])?;
+    for dir in &dirs[1..] {
+        if crate::grid::dir_vehicle(dir)? != vehicle_text {
+            return Err(GridError::DifferentVehicle { dir: dir.clone() });
+        }
+    }
+    let vehicle = Vehicle::from_toml(&vehicle_text)?;
     let grid = Grid::new(cfg.clone(), vehicle.clone(), &read)?;
     let units = grid.units();
     let g = &cfg.grid;
@@ -305,7 +311,7 @@ pub fn build(dirs: &[PathBuf]) -> Result<Report, GridError> {
     md += &claims_md(g.hyper.as_slice(), &order, &cells, &baselines, &paper);
     md += &sweeps_md(&sweeps);
 
-    let figures = figures(&cfg, &units, &baselines, &runs, &trajectories)?;
+    let figures = figures(&cfg, &vehicle, &units, &baselines, &runs, &trajectories)?;
     md += "\n## Figures\n\n";
     for (name, _) in &figures {
         md += &format!("- {name}\n");
@@ -327,13 +333,14 @@ pub fn build(dirs: &[PathBuf]) -> Result<Report, GridError> {
 /// trajectories; each file is read once.
 fn figures(
     cfg: &GridConfig,
+    vehicle: &Vehicle,
     units: &[Unit],
     baselines: &[Aggregate],
     runs: &BTreeMap<String, RunRecord>,
     trajectories: &BTreeMap<String, PathBuf>,
 ) -> Result<Vec<(String, String)>, GridError> {
     let path = crate::trajectory::Path::new(&cfg.trajectory).map_err(crate::run::RunError::from)?;
-    let model = FlatModel::of(&Vehicle::paper());
+    let model = FlatModel::of(vehicle);
     let load = |id: &str| -> Result<Option<Trajectory>, GridError> {
         let Some(f) = trajectories.get(id) else { return Ok(None) };
         let text = std::fs::read_to_string(f)?;

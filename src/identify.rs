@@ -1,0 +1,179 @@
+//! `quadpinn identify`: fit a vehicle to flight logs and write it as a vehicle file (the logic is
+//! the sysid crate; this module reads the files, prints and writes).
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use experiments::store::write_bytes;
+use quad_dynamics::Vehicle;
+use quad_dynamics::params::RawVehicle;
+use sysid::{
+    AttitudeMode, ConstantVelocity, Nominal, SignalOptions, Signals, Source, TEST_FLIGHTS, TRAIN_FLIGHTS,
+    ThrustForm, VehicleOptions, evaluate, fit_options_for, identify, table, to_vehicle,
+};
+
+use crate::{git_revision, read_or_default};
+
+/// The literature Crazyflie 2.1 the identification starts from.
+pub const CRAZYFLIE_TOML: &str = include_str!("../configs/vehicles/crazyflie.toml");
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum FormArg {
+    /// The one with the lower leave-one-flight-out error
+    Auto,
+    /// T = k_T x^2, x = PWM / 65535 * V
+    Quadratic,
+    /// T = a + b x + c x^2
+    Polynomial,
+}
+
+#[derive(clap::Args)]
+pub struct IdentifyArgs {
+    /// Flight logs to fit (NanoBench CSV or the plain CSV of docs/identification.md)
+    logs: Vec<PathBuf>,
+    /// Fit and test on the fixed NanoBench split (sysid::TRAIN_FLIGHTS, TEST_FLIGHTS) found in
+    /// this directory, instead of LOGS / --test
+    #[arg(long, conflicts_with_all = ["logs", "test"])]
+    nanobench: Option<PathBuf>,
+    /// Held-out logs: prediction errors of every model on them (never fitted)
+    #[arg(long, num_args = 1..)]
+    test: Vec<PathBuf>,
+    /// The guessed vehicle: mass and geometry are given to the fit, and every parameter the logs
+    /// cannot identify is kept from it; default: configs/vehicles/crazyflie.toml (compiled in)
+    #[arg(long)]
+    vehicle: Option<PathBuf>,
+    /// Write the identified vehicle file here
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Thrust map form
+    #[arg(long, value_enum, default_value = "auto")]
+    thrust_form: FormArg,
+    /// Battery voltage of the maximum thrust, V (default: the median of the fitted rows)
+    #[arg(long)]
+    vbat_v: Option<f64>,
+}
+
+fn load(path: &Path, opts: &SignalOptions) -> Result<Signals> {
+    let file = std::fs::File::open(path).with_context(|| format!("reading {}", path.display()))?;
+    let log = flightlog::read(std::io::BufReader::new(file), &flightlog::ReadOptions::default())
+        .with_context(|| format!("flight log {}", path.display()))?;
+    let name =
+        path.file_stem().map_or_else(|| path.display().to_string(), |s| s.to_string_lossy().into_owned());
+    Signals::from_log(&name, &log, opts).with_context(|| format!("flight log {}", path.display()))
+}
+
+pub fn identify_main(args: IdentifyArgs) -> Result<()> {
+    let (train_paths, test_paths): (Vec<PathBuf>, Vec<PathBuf>) = match &args.nanobench {
+        Some(dir) => {
+            let at = |names: &[&str]| names.iter().map(|n| dir.join(format!("{n}.csv"))).collect();
+            (at(&TRAIN_FLIGHTS), at(&TEST_FLIGHTS))
+        }
+        None => (args.logs.clone(), args.test.clone()),
+    };
+    if train_paths.is_empty() {
+        bail!("no flight log to fit: give LOG files or --nanobench DIR");
+    }
+    if let Some(v) = args.vbat_v
+        && !(v.is_finite() && v > 0.0)
+    {
+        bail!("`--vbat-v` = {v} is invalid: expected a finite voltage > 0");
+    }
+    let (guess_text, guess_name) =
+        read_or_default(&args.vehicle, ("configs/vehicles/crazyflie.toml", CRAZYFLIE_TOML))?;
+    let guess: RawVehicle =
+        toml::from_str(&guess_text).with_context(|| format!("vehicle file {guess_name}"))?;
+    Vehicle::try_from(guess.clone()).with_context(|| format!("vehicle file {guess_name}"))?;
+
+    let sopts = SignalOptions::default();
+    let t_read = Instant::now();
+    let train = train_paths.iter().map(|p| load(p, &sopts)).collect::<Result<Vec<_>>>()?;
+    let test = test_paths.iter().map(|p| load(p, &sopts)).collect::<Result<Vec<_>>>()?;
+    let read_s = t_read.elapsed().as_secs_f64();
+    let minutes: f64 = train.iter().map(|s| s.len() as f64 * s.dt_s).sum::<f64>() / 60.0;
+
+    let mut fopts = fit_options_for(&guess);
+    fopts.form = match args.thrust_form {
+        FormArg::Auto => ThrustForm::Auto,
+        FormArg::Quadratic => ThrustForm::Quadratic,
+        FormArg::Polynomial => ThrustForm::Polynomial,
+    };
+    let t_fit = Instant::now();
+    let id = identify(&train, &fopts).context("identification")?;
+    let fit_s = t_fit.elapsed().as_secs_f64();
+    let fit = to_vehicle(&id, &train, &guess, &VehicleOptions { vbat_v: args.vbat_v, name: None })
+        .context("building the identified vehicle")?;
+
+    println!(
+        "fitted {} flights ({:.2} min, {} usable rows) with mass {} kg and arm {:.4} m from {guess_name}",
+        train.len(),
+        minutes,
+        id.rows,
+        fopts.mass_kg,
+        fopts.arm_length_m
+    );
+    println!("thrust form: {:?} (leave-one-flight-out RMSE, N: {:?})", id.thrust_form, id.form_cv_rmse_n);
+    println!("parameters with 95 % intervals:");
+    for p in id.thrust_params.iter().chain(&id.drag_params).chain(&id.rotational_params).chain(&id.derived) {
+        println!("  {p}");
+    }
+    println!("\nthe vehicle file:");
+    for s in &fit.sources {
+        let tag = match s.source {
+            Source::Identified => "identified",
+            Source::Guess => "guess",
+        };
+        println!("  {:<26} {tag:<10} {}", s.field, s.note);
+    }
+    if !test.is_empty() {
+        let horizons = [0.01, 0.1, 0.5];
+        let metrics = [
+            evaluate(&ConstantVelocity, &test, &horizons, AttitudeMode::Measured),
+            evaluate(&Nominal::forster_2015(), &test, &horizons, AttitudeMode::Measured),
+            evaluate(&id.model, &test, &horizons, AttitudeMode::Measured),
+        ];
+        let names: Vec<_> = test.iter().map(|s| s.name.as_str()).collect();
+        println!("\nheld-out flights {names:?} (k-step attitude and rates replayed from the measurements):");
+        print!("{}", table(&metrics));
+    }
+    println!(
+        "\nread {read_s:.2} s, fit {fit_s:.3} s ({:.3} s per minute of flight)",
+        fit_s / minutes.max(1e-9)
+    );
+
+    if let Some(out) = &args.out {
+        let text = vehicle_file(&fit, &train_paths, &guess_name)?;
+        // What is written must be a valid vehicle file for every other command.
+        Vehicle::from_toml(&text).context("the identified vehicle does not validate")?;
+        write_bytes(out, text.as_bytes()).with_context(|| format!("writing {}", out.display()))?;
+        println!("wrote {}", out.display());
+    }
+    Ok(())
+}
+
+/// The vehicle as TOML, headed by its provenance (logs, revision, where each field came from).
+fn vehicle_file(fit: &sysid::VehicleFit, logs: &[PathBuf], guess_name: &str) -> Result<String> {
+    let mut head = String::new();
+    head.push_str("# Identified by `quadpinn identify` (docs/identification.md) at git ");
+    head.push_str(&git_revision());
+    head.push_str(&format!("\n# from {} flight logs:\n", logs.len()));
+    for l in logs {
+        let name =
+            l.file_name().map_or_else(|| l.display().to_string(), |n| n.to_string_lossy().into_owned());
+        head.push_str(&format!("#   {name}\n"));
+    }
+    head.push_str(&format!(
+        "# starting from {guess_name}; maximum thrust at {:.3} V: {:.5} N per rotor, thrust / weight {:.3}.\n",
+        fit.vbat_ref_v, fit.thrust_max_n, fit.thrust_to_weight
+    ));
+    head.push_str("# Where each field comes from:\n");
+    for s in &fit.sources {
+        let tag = match s.source {
+            Source::Identified => "identified",
+            Source::Guess => "guess",
+        };
+        head.push_str(&format!("#   {} ({tag}): {}\n", s.field, s.note));
+    }
+    let body = toml::to_string(&fit.vehicle).context("writing the vehicle as TOML")?;
+    Ok(format!("{head}\n{body}"))
+}
