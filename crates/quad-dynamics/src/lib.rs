@@ -47,7 +47,9 @@ pub use plant::{Plant, Quadcopter, RotorCommand};
 pub use sensors::{
     BaroFix, GnssFix, ImuSample, MagFix, Measurement, PoseFix, SensorState, Sensors, SensorsConfig,
 };
-pub use sim::{RotorSchedule, Sample, SimOptions, Tick, Trajectory, simulate, simulate_observed};
+pub use sim::{
+    RotorSchedule, Sample, SimOptions, Tick, Trajectory, integrate_held, simulate, simulate_observed,
+};
 pub use state::{QuadState, STATE_DIM, StateVector};
 pub use turbulence::{DrydenField, DrydenParams, DrydenScales, Severity};
 pub use wind::{Wind, WindConfig};

@@ -233,6 +233,26 @@ where
     Ok(Trajectory { samples, stats: memory.stats })
 }
 
+/// Integrates `plant` from `t0` to `t1` with the command `u` held, in equal substeps of at most
+/// `max_h` (the number of substeps `ceil(len / max_h - 1e-9)`, at least one; nothing for an
+/// interval of at most 1 ns): exactly what [`simulate`] does between two ticks without latency, so
+/// that a caller stepping one tick at a time (a batched or step-by-step simulator) gets the same
+/// bits as `simulate` with the same tick times. Stops with [`DynamicsError::NonFinite`] at the
+/// substep where the state stops being finite (`x` then holds that state).
+pub fn integrate_held<I: Integrator>(
+    plant: &Quadcopter,
+    integrator: &I,
+    wind: &Wind,
+    x: &mut StateVector,
+    t0: f64,
+    t1: f64,
+    max_h: f64,
+    u: &RotorCommand,
+    memory: &mut IntegratorMemory,
+) -> Result<(), DynamicsError> {
+    integrate_segment(plant, integrator, wind, x, t0, t1, max_h, u, memory)
+}
+
 fn integrate_segment<I: Integrator>(
     plant: &Quadcopter,
     integrator: &I,

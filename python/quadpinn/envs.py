@@ -1,0 +1,314 @@
+"""Gymnasium environments of the quadpinn plant: ``quadpinn/Hover-v0`` and ``quadpinn/Track-v0``,
+one vehicle each (:class:`QuadEnv`), and :class:`QuadVectorEnv`, a ``gymnasium.vector.VectorEnv``
+of B vehicles stepped together by the batched simulator (:class:`quadpinn.BatchSim`: Rust, every
+core, the GIL released).
+
+Both tasks share one definition (docs/python.md has it as a table):
+
+Observation (float32, 16): position error ``p - p_ref`` (m, world ENU), velocity error
+``v - v_ref`` (m/s), roll, pitch and yaw error ``yaw - yaw_ref`` wrapped to (-pi, pi] (rad), body
+rates (rad/s, FLU), and the rotor speeds normalised as the actions, ``(w - w_hover) / dw``.
+
+Action (float32, 4, in [-1, 1]):
+
+* ``action="rotor_speeds"`` (default): rotor speed commands ``w_i = w_hover + a_i dw`` with
+  ``dw = min(w_max - w_hover, w_hover - w_min)`` (a = 0 hovers); the motors follow with their
+  own dynamics.
+* ``action="wrench"``: collective thrust ``T = m g (1 + a_0)`` and body torques
+  ``tau = a_{1:3} * (0.5 d m g / 4, 0.5 d m g / 4, 0.5 (c / b) m g / 4)`` (d the motor offset,
+  b and c the thrust and drag-torque coefficients), mixed into rotor speeds by the vehicle's
+  mixer (quad_dynamics::Mixer, squared speeds clamped to the rotor range).
+
+Reward per step: ``1 - |e_p| - 0.1 |e_v| - 0.05 |omega| - 0.01 |a|^2``, and ``-10`` more on the
+step that crashes. ``terminated`` on a crash: below the ground (z < 0), roll or pitch beyond
+``max_tilt_deg`` (default 90, as experiments::flight::CrashLimits), a position error beyond
+``max_error_m`` (5 m), or a non-finite state. ``truncated`` when the episode's time is up
+(Hover: ``episode_s`` = 5 s; Track: the config's trajectory, 25.2 s for configs/star.toml).
+
+Hover: hold ``target`` (default (0, 0, 1.5) m, yaw 0) from a start drawn around it. Track: follow
+the experiment config's reference (default configs/star.toml) from around its start. The start:
+position offset uniform in ``+-init_noise`` m per axis, velocity ``+-init_noise / 2`` m/s, roll
+and pitch ``+-init_noise / 5`` rad, rotors at hover speed; ``init_noise=0`` starts exactly at
+the reference. ``reset(seed=s)`` seeds the draw (Gymnasium's ``np_random``); the vector env's
+vehicle ``i`` draws from seed ``s + i``, the same numbers as a single env reset with ``s + i``.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Optional
+
+import numpy as np
+
+try:
+    import gymnasium as gym
+    from gymnasium import spaces
+    from gymnasium.utils import seeding
+    from gymnasium.vector import VectorEnv
+    from gymnasium.vector.utils import batch_space
+except ImportError as e:  # pragma: no cover
+    raise ImportError("quadpinn.envs needs gymnasium: pip install 'quadpinn[gym]'") from e
+
+from ._quadpinn import BatchSim, ExperimentConfig, Vehicle
+
+__all__ = ["QuadEnv", "QuadVectorEnv", "register_envs", "OBS_DIM", "ACTIONS"]
+
+#: Length of an observation.
+OBS_DIM = 16
+#: The action modes.
+ACTIONS = ("rotor_speeds", "wrench")
+#: Penalty added on the step that crashes.
+CRASH_PENALTY = 10.0
+
+
+def _wrap(a: np.ndarray) -> np.ndarray:
+    """Angles wrapped to (-pi, pi]."""
+    return np.pi - np.mod(np.pi - a, 2.0 * np.pi)
+
+
+class _Batch:
+    """B vehicles of one task on one BatchSim: resets, actions, observations, rewards, ends."""
+
+    def __init__(
+        self,
+        n: int,
+        task: str,
+        vehicle: Optional[Vehicle],
+        config: Optional[ExperimentConfig],
+        dt: float,
+        substep_s: float,
+        action: str,
+        target: Any,
+        episode_s: Optional[float],
+        init_noise: float,
+        max_tilt_deg: float,
+        max_error_m: float,
+        wind: Optional[dict],
+        threads: Optional[int],
+    ) -> None:
+        if task not in ("hover", "track"):
+            raise ValueError(f"`task` = {task!r} is invalid: expected 'hover' or 'track'")
+        if action not in ACTIONS:
+            raise ValueError(f"`action` = {action!r} is invalid: expected one of {ACTIONS}")
+        if not (np.isfinite(init_noise) and init_noise >= 0.0):
+            raise ValueError(f"`init_noise` = {init_noise} is invalid: expected a finite number >= 0")
+        self.vehicle = vehicle if vehicle is not None else Vehicle.paper()
+        self.sim = BatchSim(self.vehicle, n, dt=dt, substep_s=substep_s, wind=wind, threads=threads)
+        self.n, self.dt, self.action, self.init_noise = n, dt, action, float(init_noise)
+        self.max_tilt = np.deg2rad(max_tilt_deg)
+        self.max_error_m = float(max_error_m)
+        v = self.vehicle
+        self.hover = v.hover_speed
+        self.dw = min(v.speed_max - self.hover, self.hover - v.speed_min)
+        mg = v.mass_kg * v.gravity
+        self.mg = mg
+        self.torque_scale = np.array(
+            [0.125 * v.motor_offset_m * mg, 0.125 * v.motor_offset_m * mg, 0.125 * v.drag_torque_coeff / v.thrust_coeff * mg]
+        )
+        if task == "hover":
+            tgt = np.asarray(target if target is not None else (0.0, 0.0, 1.5), dtype=np.float64)
+            if tgt.shape != (3,) or not np.all(np.isfinite(tgt)):
+                raise ValueError(f"`target` must be 3 finite floats, got {target!r}")
+            duration = 5.0 if episode_s is None else float(episode_s)
+            steps = int(round(duration / dt))
+            self.ref_p = np.tile(tgt, (steps + 1, 1))
+            self.ref_v = np.zeros((steps + 1, 3))
+            self.ref_yaw = np.zeros(steps + 1)
+        else:
+            cfg = config if config is not None else ExperimentConfig.star()
+            duration = cfg.duration if episode_s is None else float(episode_s)
+            steps = int(round(duration / dt))
+            ref = cfg.reference_array([k * dt for k in range(steps + 1)])
+            self.ref_p, self.ref_v, self.ref_yaw = ref[:, 0:3].copy(), ref[:, 3:6].copy(), ref[:, 15].copy()
+        if steps < 1:
+            raise ValueError(f"the episode ({duration} s) must last at least one step of {dt} s")
+        self.steps = steps
+        self.k = np.zeros(n, dtype=np.int64)
+        self.states = self.sim.states
+        self.last_action = np.zeros((n, 4))
+
+    def start_states(self, rngs: list) -> np.ndarray:
+        """Start states of len(rngs) vehicles, one draw each from its generator."""
+        x = np.empty((len(rngs), 20))
+        base = self.vehicle.hover_state(tuple(self.ref_p[0]))
+        s = self.init_noise
+        for i, rng in enumerate(rngs):
+            u = rng.uniform(-1.0, 1.0, size=8)
+            x[i] = base
+            x[i, 0:3] += s * u[0:3]
+            x[i, 3:6] = self.ref_v[0] + 0.5 * s * u[3:6]
+            x[i, 6:8] = 0.2 * s * u[6:8]
+            x[i, 8] = self.ref_yaw[0]
+        return x
+
+    def reset(self, ids: np.ndarray, rngs: list) -> None:
+        self.sim.reset(self.start_states(rngs), env_ids=[int(i) for i in ids])
+        self.states = self.sim.states
+        self.k[ids] = 0
+        self.last_action[ids] = 0.0
+
+    def commands(self, a: np.ndarray) -> np.ndarray:
+        if self.action == "rotor_speeds":
+            return self.hover + self.dw * a
+        wrench = np.empty_like(a)
+        wrench[:, 0] = self.mg * (1.0 + a[:, 0])
+        wrench[:, 1:] = a[:, 1:] * self.torque_scale
+        return self.vehicle.mix(wrench)
+
+    def obs(self) -> np.ndarray:
+        x, k = self.states, np.minimum(self.k, self.steps)
+        o = np.empty((self.n, OBS_DIM))
+        o[:, 0:3] = x[:, 0:3] - self.ref_p[k]
+        o[:, 3:6] = x[:, 3:6] - self.ref_v[k]
+        o[:, 6:8] = x[:, 6:8]
+        o[:, 8] = _wrap(x[:, 8] - self.ref_yaw[k])
+        o[:, 9:12] = x[:, 9:12]
+        o[:, 12:16] = (x[:, 12:16] - self.hover) / self.dw
+        # A vehicle whose state stopped being finite reports zeros (it is terminated).
+        o[~np.isfinite(o)] = 0.0
+        return o.astype(np.float32)
+
+    def step(self, actions: np.ndarray):
+        a = np.clip(np.asarray(actions, dtype=np.float64).reshape(self.n, 4), -1.0, 1.0)
+        if not np.all(np.isfinite(a)):
+            raise ValueError("the actions must be finite")
+        self.last_action = a
+        self.states = self.sim.step(np.ascontiguousarray(self.commands(a)))
+        self.k += 1
+        x, k = self.states, np.minimum(self.k, self.steps)
+        failed = self.sim.failed | ~np.all(np.isfinite(x), axis=1)
+        ep = np.linalg.norm(x[:, 0:3] - self.ref_p[k], axis=1)
+        ev = np.linalg.norm(x[:, 3:6] - self.ref_v[k], axis=1)
+        w = np.linalg.norm(x[:, 9:12], axis=1)
+        with np.errstate(invalid="ignore"):
+            crashed = (
+                failed
+                | (x[:, 2] < 0.0)
+                | (np.abs(x[:, 6]) > self.max_tilt)
+                | (np.abs(x[:, 7]) > self.max_tilt)
+                | (np.max(np.abs(x[:, 0:3] - self.ref_p[k]), axis=1) > self.max_error_m)
+            )
+            reward = 1.0 - ep - 0.1 * ev - 0.05 * w - 0.01 * np.sum(a * a, axis=1)
+        reward = np.where(failed, 0.0, reward) - CRASH_PENALTY * crashed
+        truncated = (self.k >= self.steps) & ~crashed
+        return self.obs(), reward, crashed, truncated
+
+
+def _spaces():
+    obs = spaces.Box(-np.inf, np.inf, shape=(OBS_DIM,), dtype=np.float32)
+    act = spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
+    return obs, act
+
+
+class QuadEnv(gym.Env):
+    """One vehicle hovering (``task="hover"``) or tracking a config's reference (``"track"``).
+
+    See the module docstring for the spaces, the reward and the ends of an episode.
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(
+        self,
+        task: str = "hover",
+        vehicle: Optional[Vehicle] = None,
+        config: Optional[ExperimentConfig] = None,
+        dt: float = 0.01,
+        substep_s: float = 1e-3,
+        action: str = "rotor_speeds",
+        target: Any = None,
+        episode_s: Optional[float] = None,
+        init_noise: float = 0.3,
+        max_tilt_deg: float = 90.0,
+        max_error_m: float = 5.0,
+        wind: Optional[dict] = None,
+        render_mode: Optional[str] = None,
+    ) -> None:
+        if render_mode is not None:
+            raise ValueError(f"render_mode {render_mode!r} is not supported (no rendering)")
+        self._b = _Batch(1, task, vehicle, config, dt, substep_s, action, target, episode_s, init_noise,
+                         max_tilt_deg, max_error_m, wind, None)
+        self.observation_space, self.action_space = _spaces()
+        self.task = task
+
+    def reset(self, *, seed: Optional[int] = None, options: Optional[dict] = None):
+        super().reset(seed=seed)
+        self._b.reset(np.array([0]), [self.np_random])
+        return self._b.obs()[0], {"t": 0.0, "state": self._b.states[0].copy()}
+
+    def step(self, action):
+        obs, reward, term, trunc = self._b.step(np.asarray(action).reshape(1, 4))
+        info = {"t": float(self._b.k[0] * self._b.dt), "state": self._b.states[0].copy()}
+        return obs[0], float(reward[0]), bool(term[0]), bool(trunc[0]), info
+
+
+class QuadVectorEnv(VectorEnv):
+    """``num_envs`` vehicles of one task, stepped together by :class:`quadpinn.BatchSim`.
+
+    Autoreset: Gymnasium's next-step mode (``metadata["autoreset_mode"]``): the step after a
+    vehicle's episode ended resets it (reward 0, not terminated or truncated) and returns its
+    first observation. Vehicle ``i`` is reset with seed ``seed + i`` at ``reset(seed=seed)``.
+    """
+
+    metadata = {"render_modes": [], "autoreset_mode": gym.vector.AutoresetMode.NEXT_STEP}
+
+    def __init__(
+        self,
+        num_envs: int = 16,
+        task: str = "hover",
+        vehicle: Optional[Vehicle] = None,
+        config: Optional[ExperimentConfig] = None,
+        dt: float = 0.01,
+        substep_s: float = 1e-3,
+        action: str = "rotor_speeds",
+        target: Any = None,
+        episode_s: Optional[float] = None,
+        init_noise: float = 0.3,
+        max_tilt_deg: float = 90.0,
+        max_error_m: float = 5.0,
+        wind: Optional[dict] = None,
+        threads: Optional[int] = None,
+    ) -> None:
+        self.num_envs = int(num_envs)
+        self._b = _Batch(self.num_envs, task, vehicle, config, dt, substep_s, action, target, episode_s,
+                         init_noise, max_tilt_deg, max_error_m, wind, threads)
+        self.single_observation_space, self.single_action_space = _spaces()
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.task = task
+        self._rngs = [seeding.np_random(None)[0] for _ in range(self.num_envs)]
+        self._done = np.zeros(self.num_envs, dtype=bool)
+
+    def reset(self, *, seed: Optional[int] = None, options: Optional[dict] = None):
+        if seed is not None:
+            seeds = [seed + i for i in range(self.num_envs)] if isinstance(seed, int) else list(seed)
+            self._rngs = [seeding.np_random(s)[0] for s in seeds]
+        self._b.reset(np.arange(self.num_envs), self._rngs)
+        self._done[:] = False
+        return self._b.obs(), {}
+
+    def step(self, actions):
+        a = np.asarray(actions, dtype=np.float64).reshape(self.num_envs, 4)
+        obs, reward, term, trunc = self._b.step(a)
+        ids = np.flatnonzero(self._done)
+        if ids.size:
+            self._b.reset(ids, [self._rngs[i] for i in ids])
+            obs = self._b.obs()
+            reward[ids], term[ids], trunc[ids] = 0.0, False, False
+        self._done = term | trunc
+        return obs, reward, term, trunc, {}
+
+
+def register_envs() -> None:
+    """Registers ``quadpinn/Hover-v0``, ``quadpinn/Track-v0`` and their vector versions (idempotent;
+    ``import quadpinn`` calls it when Gymnasium is installed)."""
+    for name, task in (("Hover-v0", "hover"), ("Track-v0", "track")):
+        env_id = f"quadpinn/{name}"
+        if env_id in gym.registry:
+            continue
+        gym.register(
+            id=env_id,
+            entry_point="quadpinn.envs:QuadEnv",
+            kwargs={"task": task},
+            vector_entry_point="quadpinn.envs:QuadVectorEnv",
+            disable_env_checker=False,
+        )

@@ -1,0 +1,94 @@
+"""The Gymnasium environments: the checker, seeding, the vector env, crashes and time limits."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import quadpinn as q
+from quadpinn.envs import QuadEnv, QuadVectorEnv
+
+
+@pytest.mark.parametrize("env_id", ["quadpinn/Hover-v0", "quadpinn/Track-v0"])
+def test_the_registered_envs_pass_the_checker(env_id):
+    env = gym.make(env_id)
+    check_env(env.unwrapped, skip_render_check=True)
+    obs, _ = env.reset(seed=0)
+    assert env.observation_space.contains(obs)
+
+
+@pytest.mark.parametrize("action", ["rotor_speeds", "wrench"])
+def test_both_action_modes_hover_at_zero(action):
+    env = QuadEnv("hover", action=action, init_noise=0.0)
+    obs, _ = env.reset(seed=0)
+    for _ in range(50):
+        obs, r, term, trunc, _ = env.step(np.zeros(4, dtype=np.float32))
+    assert not term and not trunc
+    assert np.max(np.abs(obs[:6])) < 1e-6 and r > 0.99
+    check_env(QuadEnv("track", action=action), skip_render_check=True)
+
+
+def rollout(env, seed, steps=40):
+    obs, _ = env.reset(seed=seed)
+    out = [obs]
+    rng = np.random.default_rng(123)
+    for _ in range(steps):
+        obs, r, term, trunc, _ = env.step(rng.uniform(-0.3, 0.3, 4).astype(np.float32))
+        out.append(obs)
+        if term or trunc:
+            break
+    return np.array(out)
+
+
+def test_seeding_is_reproducible_and_seeds_differ():
+    a = rollout(QuadEnv("track"), 5)
+    b = rollout(QuadEnv("track"), 5)
+    c = rollout(QuadEnv("track"), 6)
+    assert np.array_equal(a, b)
+    assert not np.array_equal(a[0], c[0])
+
+
+def test_a_crash_terminates_and_the_time_limit_truncates():
+    env = QuadEnv("hover", init_noise=0.0, target=(0.0, 0.0, 0.3))
+    env.reset(seed=0)
+    for _ in range(500):
+        _, r, term, trunc, info = env.step(-np.ones(4, dtype=np.float32))
+        if term:
+            break
+    assert term and not trunc and r < -5 and info["state"][2] < 0.0
+    env = QuadEnv("hover", init_noise=0.0, episode_s=0.1)
+    env.reset(seed=0)
+    ends = [env.step(np.zeros(4, dtype=np.float32))[3] for _ in range(10)]
+    assert ends == [False] * 9 + [True]
+
+
+def test_the_vector_env_is_the_single_env_per_vehicle():
+    n = 4
+    venv = QuadVectorEnv(n, task="track")
+    singles = [QuadEnv("track") for _ in range(n)]
+    obs, _ = venv.reset(seed=10)
+    for i, e in enumerate(singles):
+        o, _ = e.reset(seed=10 + i)
+        assert np.array_equal(o, obs[i])
+    rng = np.random.default_rng(0)
+    for _ in range(30):
+        a = rng.uniform(-0.2, 0.2, (n, 4)).astype(np.float32)
+        obs, rew, term, trunc, _ = venv.step(a)
+        for i, e in enumerate(singles):
+            o, r, t1, t2, _ = e.step(a[i])
+            assert np.array_equal(o, obs[i]) and r == rew[i] and t1 == term[i] and t2 == trunc[i]
+
+
+def test_the_vector_env_autoresets_on_the_next_step():
+    venv = gym.make_vec("quadpinn/Hover-v0", num_envs=3, vectorization_mode="vector_entry_point",
+                        episode_s=0.05, init_noise=0.0)
+    assert isinstance(venv.unwrapped, QuadVectorEnv)
+    obs, _ = venv.reset(seed=0)
+    zeros = np.zeros((3, 4), dtype=np.float32)
+    for _ in range(4):
+        venv.step(zeros)
+    _, _, term, trunc, _ = venv.step(zeros)
+    assert trunc.all() and not term.any()
+    obs2, rew, term, trunc, _ = venv.step(zeros)
+    assert np.array_equal(obs2, obs) and not trunc.any() and np.all(rew == 0.0)
+    assert venv.observation_space.shape == (3, 16) and venv.action_space.shape == (3, 4)

@@ -1,0 +1,102 @@
+"""The step-by-step simulators give the same bits as the Rust flights, whatever the batch and
+the thread count."""
+
+import numpy as np
+import pytest
+
+import quadpinn as q
+
+
+def random_commands(rng, steps, n, vehicle):
+    h = vehicle.hover_speed
+    return h + 30.0 * rng.standard_normal((steps, n, 4))
+
+
+def test_batch_equals_single_vehicle_bit_for_bit():
+    v = q.Vehicle.paper()
+    rng = np.random.default_rng(0)
+    n, steps = 5, 200
+    cmds = random_commands(rng, steps, n, v)
+    starts = np.stack([v.hover_state((0.1 * i, 0.0, 1.0)) for i in range(n)])
+    batch = q.BatchSim(v, n, dt=0.005)
+    batch.reset(starts)
+    singles = [q.Sim(v, dt=0.005, state=starts[i]) for i in range(n)]
+    for k in range(steps):
+        xs = batch.step(cmds[k])
+        for i, s in enumerate(singles):
+            assert np.array_equal(s.step(cmds[k, i]), xs[i])
+    assert np.array_equal(batch.times, np.full(n, steps / 200.0))
+
+
+def test_thread_count_does_not_change_the_numbers():
+    v = q.Vehicle.paper()
+    rng = np.random.default_rng(1)
+    n, steps = 300, 50
+    cmds = random_commands(rng, steps, n, v)
+    runs = []
+    for threads in (1, 2, 3):
+        b = q.BatchSim(v, n, dt=0.004, threads=threads)
+        assert b.threads == threads
+        out = np.empty((n, 20))
+        for k in range(steps):
+            b.step(cmds[k], out=out)
+        runs.append(out.copy())
+    assert np.array_equal(runs[0], runs[1]) and np.array_equal(runs[0], runs[2])
+
+
+def test_stepping_a_controller_from_python_is_the_rust_flight():
+    """Controller.update + Sim.step, one tick at a time, fly the same bits as `fly`."""
+    cfg = q.ExperimentConfig.star()
+    for name in ("pid-tuned", "pidff-tuned", "se3-tuned"):
+        ctl = q.Controller.bundled(name)
+        flight = q.fly(ctl, cfg)
+        states = flight["trajectory"]["state"]
+        sim = q.Sim(dt=1.0 / cfg.tick_hz, substep_s=cfg.substep_s, state=states[0])
+        x = states[0]
+        for k in range(states.shape[0] - 1):
+            cmd = ctl.update(k / cfg.tick_hz, None, x)
+            assert np.array_equal(cmd, flight["trajectory"]["command"][k])
+            x = sim.step(cmd)
+        assert np.array_equal(x, states[-1]), name
+
+
+def test_the_batch_replays_a_schedule_as_simulate_does():
+    v = q.Vehicle.paper()
+    rows = np.array([[0.0, 530.0, 520.0, 530.0, 520.0], [0.5, 515.0, 525.0, 515.0, 525.0]])
+    traj = q.simulate(v, rows, duration=1.0, tick_hz=200.0)
+    b = q.BatchSim(v, 1, dt=0.005)
+    b.reset(traj["state"][:1])
+    for k in range(1, traj["t"].size):
+        t = (k - 1) / 200.0
+        cmd = rows[0, 1:] if t < 0.5 - 1e-12 else rows[1, 1:]
+        x = b.step(cmd.reshape(1, 4))
+        assert np.array_equal(x[0], traj["state"][k]), k
+
+
+def test_batch_reset_of_some_vehicles_and_wind():
+    v = q.Vehicle.paper()
+    b = q.BatchSim(v, 4, wind={"kind": "dryden", "severity": "moderate"}, seed=7)
+    x0 = b.reset(np.stack([v.hover_state((0, 0, 1.5))] * 4))
+    for _ in range(20):
+        xs = b.step(np.full((4, 4), v.hover_speed))
+    assert not np.array_equal(xs[0], x0[0]), "the turbulence moves the vehicle"
+    b.reset(env_ids=[2])
+    assert np.array_equal(b.states[2], v.hover_state()) and b.times[2] == 0.0
+    assert b.times[0] == pytest.approx(0.1)
+    calm = q.BatchSim(v, 1)
+    calm.reset(x0[:1])
+    for _ in range(20):
+        y = calm.step(np.full((1, 4), v.hover_speed))
+    assert np.array_equal(y[0], x0[0]), "still air: the hover holds exactly"
+
+
+def test_inputs_are_read_without_a_copy_and_outputs_written_in_place():
+    b = q.BatchSim(n=8)
+    cmds = np.full((8, 4), q.Vehicle.paper().hover_speed)
+    out = np.zeros((8, 20))
+    r = b.step(cmds, out=out)
+    assert r is out
+    # A non-contiguous view is copied and gives the same result.
+    wide = np.full((8, 8), q.Vehicle.paper().hover_speed)
+    b2 = q.BatchSim(n=8)
+    assert np.array_equal(b2.step(wide[:, ::2]), out)
