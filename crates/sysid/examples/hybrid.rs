@@ -2,12 +2,13 @@
 //! training flights and evaluates it beside the physics on the held-out flights.
 //!
 //! `cargo run --release -p sysid --example hybrid -- [DATA_DIR] [--csv PATH] [--csv-flight NAME]
-//! [--seed N] [--compare]` (default `/work/shared/data/nanobench`): fits [`sysid::identify`] on
+//! [--svg PATH] [--seed N] [--compare]` (default `/work/shared/data/nanobench`): fits [`sysid::identify`] on
 //! [`sysid::TRAIN_FLIGHTS`], trains [`sysid::train_hybrid`] on the same flights (early stopping on
 //! [`sysid::VALIDATION_FLIGHTS`]), prints the training report and time and the table of
 //! [`sysid::table`] on [`sysid::TEST_FLIGHTS`] for constant velocity, nominal, identified and
 //! hybrid. `--csv PATH` writes the measured, identified and hybrid linear accelerations of one test
-//! flight (`--csv-flight`, default the first test flight) for a figure. `--compare` also trains
+//! flight (`--csv-flight`, default the first test flight), `--svg PATH` their figure (time series
+//! and predicted against measured, per axis). `--compare` also trains
 //! the variants of the design (network sizes, inputs, optimizers) and prints their validation and
 //! test errors; the default configuration was chosen on the validation flights only.
 
@@ -39,6 +40,7 @@ fn load(dir: &str, names: &[&str]) -> Res<Vec<Signals>> {
 struct Args {
     dir: String,
     csv: Option<String>,
+    svg: Option<String>,
     csv_flight: String,
     seed: u64,
     compare: bool,
@@ -48,6 +50,7 @@ fn args() -> Res<Args> {
     let mut a = Args {
         dir: "/work/shared/data/nanobench".into(),
         csv: None,
+        svg: None,
         csv_flight: TEST_FLIGHTS[0].into(),
         seed: 0,
         compare: false,
@@ -57,6 +60,7 @@ fn args() -> Res<Args> {
         let mut value = |opt: &str| it.next().ok_or_else(|| format!("{opt} needs a value"));
         match s.as_str() {
             "--csv" => a.csv = Some(value("--csv")?),
+            "--svg" => a.svg = Some(value("--svg")?),
             "--csv-flight" => a.csv_flight = value("--csv-flight")?,
             "--seed" => a.seed = value("--seed")?.parse().map_err(|e| format!("--seed: {e}"))?,
             "--compare" => a.compare = true,
@@ -139,13 +143,20 @@ fn main() -> Res<()> {
         );
     }
 
-    if let Some(path) = &a.csv {
+    if a.csv.is_some() || a.svg.is_some() {
         let sig = test
             .iter()
             .find(|s| s.name == a.csv_flight)
             .ok_or_else(|| format!("--csv-flight {}: not a test flight ({TEST_FLIGHTS:?})", a.csv_flight))?;
-        write_csv(path, sig, &id.model, &hybrid)?;
-        println!("\nwrote {path} ({})", sig.name);
+        let rows = predictions(sig, &id.model, &hybrid);
+        if let Some(path) = &a.csv {
+            write_csv(path, &rows)?;
+            println!("\nwrote {path} ({})", sig.name);
+        }
+        if let Some(path) = &a.svg {
+            write_atomic(path, &figure(&sig.name, &rows)?)?;
+            println!("wrote {path} ({})", sig.name);
+        }
     }
 
     if a.compare {
@@ -154,40 +165,125 @@ fn main() -> Res<()> {
     Ok(())
 }
 
+/// One evaluable row: time, measured, identified and hybrid world linear acceleration.
+type Row = (f64, [nalgebra::Vector3<f64>; 3]);
+
 /// Measured, identified and hybrid world linear accelerations at the evaluable rows of `sig`.
-fn write_csv(path: &str, sig: &Signals, id: &dyn AccelModel, hybrid: &dyn AccelModel) -> Res<()> {
-    let mut out =
-        String::from("t_s,meas_x,meas_y,meas_z,ident_x,ident_y,ident_z,hybrid_x,hybrid_y,hybrid_z\n");
+fn predictions(sig: &Signals, id: &dyn AccelModel, hybrid: &dyn AccelModel) -> Vec<Row> {
     let (ti, th) = (
         filtered_thrusts(id, &sig.pwm, &sig.vbat_v, sig.dt_s),
         filtered_thrusts(hybrid, &sig.pwm, &sig.vbat_v, sig.dt_s),
     );
-    for k in 0..sig.len() {
-        if !sig.evaluable[k] {
-            continue;
-        }
-        let s = sysid::State {
-            position_m: sig.position_m[k],
-            velocity_m_s: sig.velocity_m_s[k],
-            attitude: sig.attitude[k],
-            body_rate_rad_s: sig.body_rate_rad_s[k],
-        };
-        let (m, i, h) = (
-            sig.accel_world_m_s2[k],
-            id.accel_from_thrusts(&s, &ti[k]).linear_world_m_s2,
-            hybrid.accel_from_thrusts(&s, &th[k]).linear_world_m_s2,
-        );
-        out += &format!(
-            "{:.3},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4}\n",
-            sig.t_s[k], m.x, m.y, m.z, i.x, i.y, i.z, h.x, h.y, h.z
-        );
-    }
+    (0..sig.len())
+        .filter(|&k| sig.evaluable[k])
+        .map(|k| {
+            let s = sysid::State {
+                position_m: sig.position_m[k],
+                velocity_m_s: sig.velocity_m_s[k],
+                attitude: sig.attitude[k],
+                body_rate_rad_s: sig.body_rate_rad_s[k],
+            };
+            (
+                sig.t_s[k],
+                [
+                    sig.accel_world_m_s2[k],
+                    id.accel_from_thrusts(&s, &ti[k]).linear_world_m_s2,
+                    hybrid.accel_from_thrusts(&s, &th[k]).linear_world_m_s2,
+                ],
+            )
+        })
+        .collect()
+}
+
+fn write_atomic(path: &str, text: &str) -> Res<()> {
     let tmp = format!("{path}.tmp");
     std::fs::File::create(&tmp)
-        .and_then(|mut f| f.write_all(out.as_bytes()))
+        .and_then(|mut f| f.write_all(text.as_bytes()))
         .map_err(|e| format!("{tmp}: {e}"))?;
     std::fs::rename(&tmp, path).map_err(|e| format!("{path}: {e}"))?;
     Ok(())
+}
+
+fn write_csv(path: &str, rows: &[Row]) -> Res<()> {
+    let mut out =
+        String::from("t_s,meas_x,meas_y,meas_z,ident_x,ident_y,ident_z,hybrid_x,hybrid_y,hybrid_z\n");
+    for (t, [m, i, h]) in rows {
+        out += &format!(
+            "{t:.3},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4}\n",
+            m.x, m.y, m.z, i.x, i.y, i.z, h.x, h.y, h.z
+        );
+    }
+    write_atomic(path, &out)
+}
+
+/// Predicted against measured acceleration: per world axis, the time series of the first 10 s
+/// (top) and predicted against measured over the whole flight with the diagonal (bottom).
+fn figure(flight: &str, rows: &[Row]) -> Res<String> {
+    use plotters::prelude::*;
+    let e = |e: DrawingAreaErrorKind<std::io::Error>| format!("drawing the figure: {e:?}");
+    let colors = [RGBColor(0, 0, 0), RGBColor(31, 119, 180), RGBColor(214, 39, 40)];
+    let names = ["measured (Vicon)", "identified", "hybrid"];
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (1500, 900)).into_drawing_area();
+        root.fill(&WHITE).map_err(e)?;
+        let root = root
+            .titled(
+                &format!("{flight}: world linear acceleration, predicted one step ahead"),
+                ("sans-serif", 22),
+            )
+            .map_err(e)?;
+        let panels = root.split_evenly((2, 3));
+        let t0 = rows.first().map_or(0.0, |r| r.0);
+        let window: Vec<&Row> = rows.iter().filter(|r| r.0 < t0 + 10.0).collect();
+        for axis in 0..3 {
+            let label = ["x", "y", "z"][axis];
+            let all = || rows.iter().flat_map(|r| r.1.iter().map(move |v| v[axis]));
+            let (lo, hi) = all().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
+            let pad = 0.05 * (hi - lo).max(1e-9);
+            let (lo, hi) = (lo - pad, hi + pad);
+            let t1 = window.last().map_or(t0 + 1.0, |r| r.0);
+            let mut ts = ChartBuilder::on(&panels[axis])
+                .caption(format!("a_{label} over the first 10 s"), ("sans-serif", 16))
+                .margin(10)
+                .x_label_area_size(30)
+                .y_label_area_size(50)
+                .build_cartesian_2d(t0..t1, lo..hi)
+                .map_err(e)?;
+            ts.configure_mesh().x_desc("t (s)").y_desc("m/s^2").draw().map_err(e)?;
+            for (m, (c, n)) in colors.iter().zip(names).enumerate() {
+                ts.draw_series(LineSeries::new(
+                    window.iter().map(|r| (r.0, r.1[m][axis])),
+                    c.stroke_width(1),
+                ))
+                .map_err(e)?
+                .label(n)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], *c));
+            }
+            ts.configure_series_labels()
+                .background_style(WHITE.mix(0.8))
+                .border_style(BLACK)
+                .draw()
+                .map_err(e)?;
+            let mut sc = ChartBuilder::on(&panels[3 + axis])
+                .caption(format!("predicted against measured a_{label}"), ("sans-serif", 16))
+                .margin(10)
+                .x_label_area_size(30)
+                .y_label_area_size(50)
+                .build_cartesian_2d(lo..hi, lo..hi)
+                .map_err(e)?;
+            sc.configure_mesh().x_desc("measured (m/s^2)").y_desc("predicted (m/s^2)").draw().map_err(e)?;
+            sc.draw_series(LineSeries::new([(lo, lo), (hi, hi)], BLACK.stroke_width(1))).map_err(e)?;
+            for (m, c) in colors.iter().enumerate().skip(1) {
+                let c = c.mix(0.35);
+                let points =
+                    rows.iter().step_by(5).map(|r| Circle::new((r.1[0][axis], r.1[m][axis]), 1, c.filled()));
+                sc.draw_series(points).map_err(e)?;
+            }
+        }
+        root.present().map_err(e)?;
+    }
+    Ok(svg)
 }
 
 /// The variants of the design: validation (used for the choice) and test errors (reported only).
