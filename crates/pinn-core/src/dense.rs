@@ -21,13 +21,11 @@
 //! nothing, and any batch up to that size runs in the same buffers. The products run on one thread
 //! (`Par::Seq`) and the bias sums in sample order, so the results do not depend on the thread count.
 
-use faer::{Accum, MatMut, MatRef, Par};
-use rand::{RngExt, SeedableRng};
-use rand_chacha::ChaCha8Rng;
-
 use crate::Scalar;
 use crate::activation::Activation;
 use crate::error::PinnError;
+use crate::mlp::{glorot, layer_offsets, layer_weights};
+use faer::{Accum, MatMut, MatRef, Par};
 
 /// The architecture of a [`Dense`] network.
 #[derive(Debug, Clone, PartialEq)]
@@ -121,13 +119,8 @@ impl Dense {
         let mut sizes = vec![cfg.inputs];
         sizes.extend(&cfg.hidden);
         sizes.push(cfg.outputs);
-        let mut offsets = Vec::with_capacity(sizes.len());
-        let mut off = 0;
-        for w in sizes.windows(2) {
-            offsets.push(off);
-            off += w[1] * w[0] + w[1];
-        }
-        Ok(Self { cfg, sizes, offsets, n_params: off })
+        let (offsets, n_params) = layer_offsets(&sizes);
+        Ok(Self { cfg, sizes, offsets, n_params })
     }
 
     /// The architecture.
@@ -154,15 +147,7 @@ impl Dense {
     /// Seeded Glorot (Xavier) uniform weights, `U(-a, a)` with `a = sqrt(6 / (fan_in + fan_out))`,
     /// and zero biases (the initialisation of [`crate::Mlp::init`]).
     pub fn init<F: Scalar>(&self, seed: u64) -> Vec<F> {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let mut p = vec![F::zero(); self.n_params];
-        for (l, w) in self.sizes.windows(2).enumerate() {
-            let a = (6.0 / (w[0] + w[1]) as f64).sqrt();
-            for v in &mut p[self.offsets[l]..self.offsets[l] + w[0] * w[1]] {
-                *v = F::of(rng.random_range(-a..a));
-            }
-        }
-        p
+        glorot(&self.sizes, &self.offsets, self.n_params, seed)
     }
 
     /// Buffers for batches of up to `capacity` samples (the batch size starts at `capacity`).
@@ -183,9 +168,7 @@ impl Dense {
     }
 
     fn weights<'a, F: Scalar>(&self, p: &'a [F], l: usize) -> (MatRef<'a, F>, &'a [F]) {
-        let (i, o) = (self.sizes[l], self.sizes[l + 1]);
-        let off = self.offsets[l];
-        (MatRef::from_column_major_slice(&p[off..off + o * i], o, i), &p[off + o * i..off + o * i + o])
+        layer_weights(&self.sizes, &self.offsets, p, l)
     }
 
     /// The forward pass over the current batch of `ws` (its inputs set through
@@ -320,6 +303,9 @@ fn matmul<F: Scalar>(dst: MatMut<'_, F>, a: MatRef<'_, F>, b: MatRef<'_, F>) {
 
 #[cfg(test)]
 mod tests {
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
     use super::*;
 
     fn net(inputs: usize, hidden: Vec<usize>, outputs: usize, activation: Activation) -> Dense {

@@ -88,6 +88,44 @@ impl<F: Scalar> Workspace<F> {
     }
 }
 
+/// Offsets of each layer's `W` (column-major, `out x in`, then `b`) in the flat parameter vector
+/// of a network with layer sizes `sizes` (input first), and the vector's length.
+pub(crate) fn layer_offsets(sizes: &[usize]) -> (Vec<usize>, usize) {
+    let mut offsets = Vec::with_capacity(sizes.len());
+    let mut off = 0;
+    for w in sizes.windows(2) {
+        offsets.push(off);
+        off += w[1] * w[0] + w[1];
+    }
+    (offsets, off)
+}
+
+/// Seeded Glorot (Xavier) uniform weights `U(-a, a)`, `a = sqrt(6 / (fan_in + fan_out))`, and
+/// zero biases, for the layout of [`layer_offsets`].
+pub(crate) fn glorot<F: Scalar>(sizes: &[usize], offsets: &[usize], n_params: usize, seed: u64) -> Vec<F> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut p = vec![F::zero(); n_params];
+    for (l, w) in sizes.windows(2).enumerate() {
+        let a = (6.0 / (w[0] + w[1]) as f64).sqrt();
+        for v in &mut p[offsets[l]..offsets[l] + w[0] * w[1]] {
+            *v = F::of(rng.random_range(-a..a));
+        }
+    }
+    p
+}
+
+/// Layer `l`'s `W` and `b` in the flat parameters `p` (layout of [`layer_offsets`]).
+pub(crate) fn layer_weights<'a, F: Scalar>(
+    sizes: &[usize],
+    offsets: &[usize],
+    p: &'a [F],
+    l: usize,
+) -> (MatRef<'a, F>, &'a [F]) {
+    let (i, o) = (sizes[l], sizes[l + 1]);
+    let off = offsets[l];
+    (MatRef::from_column_major_slice(&p[off..off + o * i], o, i), &p[off + o * i..off + o * i + o])
+}
+
 impl Mlp {
     /// Validates an architecture.
     pub fn new(cfg: MlpConfig) -> Result<Self, PinnError> {
@@ -108,13 +146,8 @@ impl Mlp {
         let mut sizes = vec![1 + 2 * cfg.fourier];
         sizes.extend(&cfg.hidden);
         sizes.push(cfg.outputs);
-        let mut offsets = Vec::with_capacity(sizes.len());
-        let mut off = 0;
-        for w in sizes.windows(2) {
-            offsets.push(off);
-            off += w[1] * w[0] + w[1];
-        }
-        Ok(Self { cfg, sizes, offsets, n_params: off })
+        let (offsets, n_params) = layer_offsets(&sizes);
+        Ok(Self { cfg, sizes, offsets, n_params })
     }
 
     /// The architecture.
@@ -135,15 +168,7 @@ impl Mlp {
     /// Seeded Glorot (Xavier) uniform weights, `U(-a, a)` with `a = sqrt(6 / (fan_in + fan_out))`,
     /// and zero biases.
     pub fn init<F: Scalar>(&self, seed: u64) -> Vec<F> {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let mut p = vec![F::zero(); self.n_params];
-        for (l, w) in self.sizes.windows(2).enumerate() {
-            let a = (6.0 / (w[0] + w[1]) as f64).sqrt();
-            for v in &mut p[self.offsets[l]..self.offsets[l] + w[0] * w[1]] {
-                *v = F::of(rng.random_range(-a..a));
-            }
-        }
-        p
+        glorot(&self.sizes, &self.offsets, self.n_params, seed)
     }
 
     /// Buffers for the collocation times `times` (s), with the input features computed once.
@@ -183,9 +208,7 @@ impl Mlp {
     }
 
     fn weights<'a, F: Scalar>(&self, p: &'a [F], l: usize) -> (MatRef<'a, F>, &'a [F]) {
-        let (i, o) = (self.sizes[l], self.sizes[l + 1]);
-        let off = self.offsets[l];
-        (MatRef::from_column_major_slice(&p[off..off + o * i], o, i), &p[off + o * i..off + o * i + o])
+        layer_weights(&self.sizes, &self.offsets, p, l)
     }
 
     /// The forward pass: outputs and their two time derivatives at every point of `ws`.

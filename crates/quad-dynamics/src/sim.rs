@@ -212,7 +212,7 @@ where
                 Some(&(ta, _)) if ta < t_next - TIME_EPS => (ta, true),
                 _ => (t_next, false),
             };
-            integrate_segment(
+            integrate_held(
                 plant,
                 integrator,
                 wind,
@@ -239,21 +239,8 @@ where
 /// that a caller stepping one tick at a time (a batched or step-by-step simulator) gets the same
 /// bits as `simulate` with the same tick times. Stops with [`DynamicsError::NonFinite`] at the
 /// substep where the state stops being finite (`x` then holds that state).
+#[allow(clippy::too_many_arguments)]
 pub fn integrate_held<I: Integrator>(
-    plant: &Quadcopter,
-    integrator: &I,
-    wind: &Wind,
-    x: &mut StateVector,
-    t0: f64,
-    t1: f64,
-    max_h: f64,
-    u: &RotorCommand,
-    memory: &mut IntegratorMemory,
-) -> Result<(), DynamicsError> {
-    integrate_segment(plant, integrator, wind, x, t0, t1, max_h, u, memory)
-}
-
-fn integrate_segment<I: Integrator>(
     plant: &Quadcopter,
     integrator: &I,
     wind: &Wind,
