@@ -54,6 +54,11 @@ impl Residual for Harmonic {
     }
 }
 
+/// A block's worth of collocation times (the block sizes of `Pinn::with_blocks` over 400 points).
+fn times_for_warm_up(blocks: usize) -> Vec<f64> {
+    (0..400_usize.div_ceil(blocks)).map(|j| 3.0 * j as f64 / 399.0).collect()
+}
+
 #[test]
 fn an_epoch_allocates_nothing() {
     for blocks in [1, 2] {
@@ -75,6 +80,17 @@ fn an_epoch_allocates_nothing() {
             pinn.loss_and_grad(&params, &mut grad); // warm-up: rayon's pool starts here
             adam.step(1e-3, &mut params, &grad, &mut state).unwrap();
         }
+        // Every thread of the pool runs the products once, whoever stole a block in the warm-up:
+        // the matrix-product kernels keep lazily made per-thread buffers, and a thread that first
+        // multiplies inside the measured epochs would count their allocation (seen once on a loaded
+        // machine: 2 allocations with 2 blocks).
+        rayon::broadcast(|_| {
+            let mut ws = mlp.workspace::<f32>(&times_for_warm_up(blocks));
+            mlp.forward(&params, &mut ws);
+            let dy = vec![0.0f32; ws.outputs().len()];
+            let mut g = vec![0.0f32; params.len()];
+            mlp.backward(&params, &mut ws, &dy, &mut g);
+        });
         let before = ALLOCS.load(Ordering::Relaxed);
         assert!(before > 0, "the counter sees the set-up's allocations");
         for _ in 0..5 {
