@@ -1,8 +1,11 @@
 //! Differential flatness of the quadcopter: from a reference (position and its derivatives, yaw)
 //! to the thrust, attitude, body rates, angular accelerations and torques that fly it exactly.
 //!
-//! With the vehicle's drag `D_i(v) = k_i |v_i| v_i`, `m p'' = T b3 - m g e3 - D(p')`, so
-//! `F = m (a + g e3) + D(v)`, `T = |F|` and `b3 = F / |F|`. The attitude is completed by the yaw
+//! With the vehicle's drag `D_i(v) = k_i |v_i| v_i + d_i v_i`, `m p'' = T b3 - m g e3 - D(p')`, so
+//! `F = m (a + g e3) + D(v)`, `T = |F|` and `b3 = F / |F|`. The linear part `d` is the `[aero]`
+//! rotor drag at hover, `d = 4 w_hover (k_h, k_h, k_z)`, taken along the world axes: exact for a
+//! level vehicle at hover speed, an approximation when it tilts (the plant applies it in the body
+//! axes, at each rotor's own speed). The attitude is completed by the yaw
 //! `psi` so that the ZYX yaw of the attitude is `psi` (see [`attitude_from_thrust`]). Body rates and their derivatives follow from `omega^ = R^T R'`; they are computed
 //! from the local Taylor polynomial of the reference at `t` (value, velocity, acceleration, jerk,
 //! snap), differentiated by central differences of step `H` inside it, so a segment boundary
@@ -40,6 +43,9 @@ pub struct FlatModel {
     pub gravity: f64,
     /// Quadratic drag coefficients per world axis, N/(m/s)^2 (zero: no drag).
     pub drag: Vector3<f64>,
+    /// Linear drag coefficients per world axis, N/(m/s): the rotor drag at hover (zero without
+    /// `[aero]`).
+    pub linear_drag: Vector3<f64>,
     /// Diagonal inertia, kg m^2.
     pub inertia: Vector3<f64>,
 }
@@ -51,6 +57,13 @@ impl FlatModel {
             mass: vehicle.mass_kg,
             gravity: vehicle.gravity,
             drag: vehicle.drag_coeff,
+            linear_drag: 4.0
+                * vehicle.hover_speed()
+                * Vector3::new(
+                    vehicle.rotor_drag_coeff,
+                    vehicle.rotor_drag_coeff,
+                    vehicle.induced_drag_coeff,
+                ),
             inertia: vehicle.inertia,
         }
     }
@@ -74,14 +87,16 @@ pub struct FlatState {
 /// Central-difference step inside the local polynomial, s.
 const H: f64 = 1e-3;
 
-/// The thrust vector `F = m (a + g e3) + D(v)` of a flat output.
+/// The thrust vector `F = m (a + g e3) + D(v)` of a flat output (quadratic and linear drag).
 pub fn thrust_vector(
     model: &FlatModel,
     velocity: &Vector3<f64>,
     acceleration: &Vector3<f64>,
 ) -> Vector3<f64> {
-    model.mass * (acceleration + Vector3::new(0.0, 0.0, model.gravity))
-        + model.drag.component_mul(&velocity.abs()).component_mul(velocity)
+    let f = model.mass * (acceleration + Vector3::new(0.0, 0.0, model.gravity))
+        + model.drag.component_mul(&velocity.abs()).component_mul(velocity);
+    // Skipped when zero, so that a vehicle without [aero] keeps its bits (signed zeros included).
+    if model.linear_drag == Vector3::zeros() { f } else { f + model.linear_drag.component_mul(velocity) }
 }
 
 /// The attitude with body z along `f` and ZYX yaw `yaw`.
@@ -182,5 +197,28 @@ mod tests {
         let b3 = s.rotation.column(2).into_owned();
         assert!(world.cross(&b3).norm() < 1e-6 && world.norm() > 0.29, "{world}");
         assert!(s.omega.x.abs() < 1e-6 && s.omega.y.abs() < 1e-6, "spin about body z only: {}", s.omega);
+    }
+
+    #[test]
+    fn the_rotor_drag_enters_the_thrust_as_the_plant_feels_it_at_hover() {
+        use quad_dynamics::state::{QuadState, idx};
+        use quad_dynamics::{Plant, Quadcopter, Wind};
+        let mut v = quad_dynamics::Vehicle::paper();
+        v.drag_coeff = Vector3::zeros();
+        v.rotor_drag_coeff = 1e-4;
+        v.induced_drag_coeff = 5e-5;
+        let m = FlatModel::of(&v);
+        // Level, at hover speed, moving: the plant's acceleration is what flatness must cancel.
+        let vel = Vector3::new(1.0, -2.0, 0.5);
+        let w = v.hover_speed();
+        let x = QuadState { velocity: vel, rotor_speeds: [w; 4], ..QuadState::default() }.to_vector();
+        let dx = Quadcopter::new(v.clone()).deriv(0.0, &x, &[w; 4], &Wind::default());
+        let drag_accel = Vector3::new(dx[idx::VEL], dx[idx::VEL + 1], dx[idx::VEL + 2]);
+        let f = thrust_vector(&m, &vel, &Vector3::zeros());
+        // F - m g e3 is the force that cancels the drag: -m times the plant's drag acceleration.
+        let cancel = f - Vector3::new(0.0, 0.0, v.mass_kg * v.gravity);
+        assert!((cancel + v.mass_kg * drag_accel).norm() < 1e-12, "{cancel} vs {}", -v.mass_kg * drag_accel);
+        // Without [aero] nothing changes.
+        assert_eq!(model().linear_drag, Vector3::zeros());
     }
 }
