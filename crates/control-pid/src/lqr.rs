@@ -26,13 +26,14 @@
 //!
 //! ```text
 //! e_p' = e_v
-//! e_v' = g (xi_y, -xi_x, 0) + (dT / m) e3
+//! e_v' = g (xi_y, -xi_x, 0) + (dT / m) e3 - (d / m) e_v
 //! xi'  = e_w
 //! J e_w' = tau
 //! q'   = e_p
 //! ```
 //! ([`Lqr::hover_model`]). The design neglects the motor lag (rotor speeds are taken to follow
-//! their commands at once), the airframe drag (zero slope at `v = 0` for the quadratic drag) and the
+//! their commands at once), the quadratic airframe drag (zero slope at `v = 0`; `d` is the linear
+//! `[aero]` rotor drag at hover, [`FlatModel::linear_drag`], zero without it) and the
 //! gyroscopic and `omega x J omega` torques (both second order at hover, where the rotors' spins
 //! cancel). The model splits into two fourth-order chains (x, pitch) and (y, roll), and two double
 //! integrators, z (thrust) and yaw (`tau_z`), each with its integral when `q` is on.
@@ -284,6 +285,13 @@ impl Lqr {
         a[(3, 7)] = g; // e_v,x' = g xi_y
         a[(4, 6)] = -g; // e_v,y' = -g xi_x
         b[(5, 0)] = 1.0 / vehicle.mass_kg; // e_v,z' = dT / m
+        // The [aero] rotor drag at hover is linear in the velocity: e_v' gains -d e_v / m.
+        let d = FlatModel::of(vehicle).linear_drag;
+        for i in 0..3 {
+            if d[i] != 0.0 {
+                a[(3 + i, 3 + i)] = -d[i] / vehicle.mass_kg;
+            }
+        }
         (a, b)
     }
 

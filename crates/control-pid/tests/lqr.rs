@@ -17,9 +17,8 @@ fn close(got: f64, want: f64, rel: f64) -> bool {
 /// The plant's Jacobian in (p, v, euler, omega) at the level hover with yaw `yaw`, by central
 /// differences, with the inputs the wrench (hover thrust + dT, tau) set through the rotor speed
 /// states.
-fn plant_jacobians(yaw: f64) -> (DMatrix<f64>, DMatrix<f64>) {
-    let vehicle = Vehicle::paper();
-    let mixer = Mixer::new(&vehicle);
+fn plant_jacobians(vehicle: &Vehicle, yaw: f64) -> (DMatrix<f64>, DMatrix<f64>) {
+    let mixer = Mixer::new(vehicle);
     let plant = Quadcopter::new(vehicle.clone());
     let weight = vehicle.mass_kg * vehicle.gravity;
     let with_wrench = |x: &StateVector, dw: &Vector4<f64>| {
@@ -66,10 +65,29 @@ fn hover_model_matches_the_plant() {
         for k in [0, 3] {
             t.view_mut((k, k), (3, 3)).copy_from(&rz.transpose());
         }
-        let (ap, bp) = plant_jacobians(yaw);
+        let (ap, bp) = plant_jacobians(&vehicle, yaw);
         let (a_fd, b_fd) = (&t * ap * t.transpose(), &t * bp);
         for (got, want) in a_fd.iter().zip(a.iter()).chain(b_fd.iter().zip(b.iter())) {
             assert!(close(*got, *want, 1e-6), "yaw {yaw}: A\n{a_fd}vs\n{a}B\n{b_fd}vs\n{b}");
+        }
+    }
+    // With [aero] rotor drag the velocity rows gain the linear drag at hover (the rotor drag's
+    // moments, the yaw damping among them, are left out of the design: compared are the e_v rows).
+    let mut aero = vehicle.clone();
+    aero.rotor_drag_coeff = 2e-4;
+    aero.induced_drag_coeff = 1e-4;
+    aero.motor_height_m = 0.0;
+    let (a_aero, _) = Lqr::hover_model(&aero, false);
+    assert!(a_aero[(3, 3)] < 0.0 && a_aero[(5, 5)] < 0.0, "{a_aero}");
+    let (ap, _) = plant_jacobians(&aero, 0.0);
+    for i in 3..6 {
+        for j in 0..12 {
+            assert!(
+                close(ap[(i, j)], a_aero[(i, j)], 1e-6),
+                "row {i} col {j}: {} vs {}",
+                ap[(i, j)],
+                a_aero[(i, j)]
+            );
         }
     }
     let (ai, bi) = Lqr::hover_model(&vehicle, true);
