@@ -56,11 +56,10 @@ pub struct IdentifyArgs {
 
 fn load(path: &Path, opts: &SignalOptions) -> Result<Signals> {
     let file = std::fs::File::open(path).with_context(|| format!("reading {}", path.display()))?;
-    let log = flightlog::read(std::io::BufReader::new(file), &flightlog::ReadOptions::default())
-        .with_context(|| format!("flight log {}", path.display()))?;
     let name =
         path.file_stem().map_or_else(|| path.display().to_string(), |s| s.to_string_lossy().into_owned());
-    Signals::from_log(&name, &log, opts).with_context(|| format!("flight log {}", path.display()))
+    Signals::read(&name, std::io::BufReader::new(file), opts)
+        .with_context(|| format!("flight log {}", path.display()))
 }
 
 pub fn identify_main(args: IdentifyArgs) -> Result<()> {

@@ -16,9 +16,7 @@ fn load(dir: &str, names: &[&str]) -> Vec<Signals> {
         .iter()
         .map(|n| {
             let f = std::fs::File::open(format!("{dir}/{n}.csv")).unwrap();
-            let log =
-                flightlog::read(std::io::BufReader::new(f), &flightlog::ReadOptions::default()).unwrap();
-            Signals::from_log(n, &log, &SignalOptions::default()).unwrap()
+            Signals::read(n, std::io::BufReader::new(f), &SignalOptions::default()).unwrap()
         })
         .collect()
 }
