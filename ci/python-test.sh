@@ -24,6 +24,19 @@ stage() {
     stage_start=$SECONDS
 }
 
+# A Debian python3 without its venv module (package python3-venv), or no python3 at all: install
+# them from the distribution's packages, as ci/slurm-test.sh does for Slurm.
+if ! "$python" -c 'import venv, ensurepip' 2>/dev/null; then
+    if command -v apt-get >/dev/null; then
+        echo "ci/python-test.sh: installing python3 and python3-venv from Debian's packages" >&2
+        DEBIAN_FRONTEND=noninteractive apt-get update -qq
+        DEBIAN_FRONTEND=noninteractive apt-get install -y -qq python3 python3-venv >/dev/null
+        python=python3
+    else
+        echo "ci/python-test.sh: $python has no venv module and apt-get is missing: install python3 with venv" >&2
+        exit 1
+    fi
+fi
 if [[ ! -x $venv/bin/python ]]; then
     "$python" -m venv "$venv"
 fi

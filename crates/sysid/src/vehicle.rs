@@ -159,6 +159,7 @@ pub fn to_vehicle(
             "more than the hover thrust m g / 4",
         );
     }
+    let thrust_to_weight = 4.0 * thrust_max / (guess.mass_kg * g);
     let speed_max = (thrust_max / b).sqrt();
     if speed_max <= guess.rotors.speed_min_rad_s {
         return bad(
@@ -233,8 +234,7 @@ pub fn to_vehicle(
             field: "rotors.speed_max_rad_s",
             source: Identified,
             note: format!(
-                "sqrt(T_max / b), T_max = {thrust_max:.5} N per rotor at full PWM and {vbat:.3} V ({thrust_desc}); thrust / weight {:.3}",
-                4.0 * thrust_max / (guess.mass_kg * g)
+                "sqrt(T_max / b), T_max = {thrust_max:.5} N per rotor at full PWM and {vbat:.3} V ({thrust_desc}); thrust / weight {thrust_to_weight:.3}"
             ),
         },
         FieldSource {
@@ -278,11 +278,5 @@ pub fn to_vehicle(
             },
         },
     ];
-    Ok(VehicleFit {
-        vehicle: v,
-        sources,
-        vbat_ref_v: vbat,
-        thrust_max_n: thrust_max,
-        thrust_to_weight: 4.0 * thrust_max / (guess.mass_kg * g),
-    })
+    Ok(VehicleFit { vehicle: v, sources, vbat_ref_v: vbat, thrust_max_n: thrust_max, thrust_to_weight })
 }

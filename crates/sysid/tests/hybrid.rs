@@ -3,24 +3,16 @@
 
 use fracgrad::{Adam, AdamConfig, AnyOptimizer};
 use nalgebra::{UnitQuaternion, Vector3};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 use sysid::{
     AccelModel, AttitudeMode, HybridConfig, Identified, RotationalCoefficients, Signals, State, SysIdError,
     ThrustMap, evaluate, train_hybrid,
 };
 
-/// A small deterministic generator (xorshift64*).
-struct Rng(u64);
-
-impl Rng {
-    fn uniform(&mut self) -> f64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        ((self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 + 0.5) / (1u64 << 53) as f64
-    }
-    fn sym(&mut self) -> f64 {
-        2.0 * self.uniform() - 1.0
-    }
+/// A symmetric uniform sample in [-1, 1) from the project's seeded generator.
+fn sym(rng: &mut ChaCha8Rng) -> f64 {
+    rng.random_range(-1.0..1.0)
 }
 
 fn physics() -> Identified {
@@ -53,17 +45,18 @@ fn missing(s: &State, total_thrust_n: f64) -> (Vector3<f64>, Vector3<f64>) {
 /// accelerations are the physics plus [`missing`] plus a little noise.
 fn flight(name: &str, n: usize, seed: u64) -> Signals {
     let model = physics();
-    let mut rng = Rng(seed);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut s = Signals::synthetic_empty(name, 0.01, n);
     for k in 0..n {
-        let pwm: [f64; 4] = std::array::from_fn(|_| 50_000.0 + 6000.0 * rng.sym());
-        let v = 3.5 + 0.2 * rng.sym();
-        let q = UnitQuaternion::from_euler_angles(0.3 * rng.sym(), 0.3 * rng.sym(), 3.0 * rng.sym());
+        let pwm: [f64; 4] = std::array::from_fn(|_| 50_000.0 + 6000.0 * sym(&mut rng));
+        let v = 3.5 + 0.2 * sym(&mut rng);
+        let q =
+            UnitQuaternion::from_euler_angles(0.3 * sym(&mut rng), 0.3 * sym(&mut rng), 3.0 * sym(&mut rng));
         let st = State {
             position_m: Vector3::zeros(),
-            velocity_m_s: Vector3::new(rng.sym(), rng.sym(), 0.5 * rng.sym()),
+            velocity_m_s: Vector3::new(sym(&mut rng), sym(&mut rng), 0.5 * sym(&mut rng)),
             attitude: q,
-            body_rate_rad_s: Vector3::new(rng.sym(), rng.sym(), rng.sym()),
+            body_rate_rad_s: Vector3::new(sym(&mut rng), sym(&mut rng), sym(&mut rng)),
         };
         let a = model.predict(&st, &pwm, v);
         let total: f64 = model.rotor_thrusts_n(&pwm, v).iter().sum();
@@ -74,9 +67,9 @@ fn flight(name: &str, n: usize, seed: u64) -> Signals {
         s.velocity_m_s[k] = st.velocity_m_s;
         s.body_rate_rad_s[k] = st.body_rate_rad_s;
         s.accel_world_m_s2[k] =
-            a.linear_world_m_s2 + q * ml + Vector3::new(rng.sym(), rng.sym(), rng.sym()) * 0.02;
+            a.linear_world_m_s2 + q * ml + Vector3::new(sym(&mut rng), sym(&mut rng), sym(&mut rng)) * 0.02;
         s.ang_accel_rad_s2[k] =
-            a.angular_body_rad_s2 + ma + Vector3::new(rng.sym(), rng.sym(), rng.sym()) * 0.1;
+            a.angular_body_rad_s2 + ma + Vector3::new(sym(&mut rng), sym(&mut rng), sym(&mut rng)) * 0.1;
     }
     s
 }
