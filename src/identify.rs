@@ -9,8 +9,8 @@ use experiments::store::write_bytes;
 use quad_dynamics::Vehicle;
 use quad_dynamics::params::RawVehicle;
 use sysid::{
-    AttitudeMode, ConstantVelocity, Nominal, SignalOptions, Signals, Source, TEST_FLIGHTS, TRAIN_FLIGHTS,
-    ThrustForm, VehicleOptions, evaluate, fit_options_for, identify, table, to_vehicle,
+    AttitudeMode, ConstantVelocity, Nominal, SignalOptions, Signals, TEST_FLIGHTS, TRAIN_FLIGHTS, ThrustForm,
+    VehicleOptions, evaluate, fit_options_for, identify, table, to_vehicle,
 };
 
 use crate::{git_revision, read_or_default};
@@ -118,10 +118,7 @@ pub fn identify_main(args: IdentifyArgs) -> Result<()> {
     }
     println!("\nthe vehicle file:");
     for s in &fit.sources {
-        let tag = match s.source {
-            Source::Identified => "identified",
-            Source::Guess => "guess",
-        };
+        let tag = s.source.label();
         println!("  {:<26} {tag:<10} {}", s.field, s.note);
     }
     if !test.is_empty() {
@@ -167,10 +164,7 @@ fn vehicle_file(fit: &sysid::VehicleFit, logs: &[PathBuf], guess_name: &str) -> 
     ));
     head.push_str("# Where each field comes from:\n");
     for s in &fit.sources {
-        let tag = match s.source {
-            Source::Identified => "identified",
-            Source::Guess => "guess",
-        };
+        let tag = s.source.label();
         head.push_str(&format!("#   {} ({tag}): {}\n", s.field, s.note));
     }
     let body = toml::to_string(&fit.vehicle).context("writing the vehicle as TOML")?;

@@ -52,6 +52,16 @@ pub enum Source {
     Guess,
 }
 
+impl Source {
+    /// `identified` or `guess`, as tables and file headers print it.
+    pub fn label(self) -> &'static str {
+        match self {
+            Source::Identified => "identified",
+            Source::Guess => "guess",
+        }
+    }
+}
+
 /// The provenance of one field of the written vehicle.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FieldSource {
