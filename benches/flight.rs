@@ -7,10 +7,10 @@
 //! Run: `cargo bench --bench flight` (criterion prints flown seconds per wall second as "elem/s").
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use experiments::conditions::{Conditions, ConditionsConfig, EstimatorKind};
-use experiments::config::ExperimentConfig;
-use experiments::flight::fly_in;
-use experiments::trajectory::Path;
+use flight::conditions::{Conditions, ConditionsConfig, EstimatorKind};
+use flight::config::ExperimentConfig;
+use flight::fly_in;
+use flight::trajectory::Path;
 use quad_dynamics::Vehicle;
 use std::hint::black_box;
 
@@ -19,7 +19,7 @@ fn flight(c: &mut Criterion) {
     let cfg = ExperimentConfig::star();
     let path = Path::new(&cfg.trajectory).unwrap();
     let opts = cfg.sim.options();
-    let text = experiments::run::bundled_controller("pid-realistic").unwrap();
+    let text = flight::controllers::bundled_controller("pid-realistic").unwrap();
     let pid = control_pid::Cascade::from_toml(text, &vehicle, 1.0 / opts.tick_hz).unwrap();
     let ekf = ConditionsConfig { estimator: EstimatorKind::Ekf, ..ConditionsConfig::default() };
     let worlds = [

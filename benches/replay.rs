@@ -12,9 +12,8 @@
 //! Run: `cargo bench --bench replay` (criterion prints plant steps/s as "elem/s").
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use experiments::replay::{
-    parse_rotor_csv, replay, replay_csv, save_replay_csv, save_trajectory_csv, write_trajectory_csv,
-};
+use experiments::replay::{save_replay_csv, save_trajectory_csv};
+use flight::replay::{parse_rotor_csv, replay, replay_csv, write_trajectory_csv};
 use quad_dynamics::{AnyIntegrator, Rk4, SimOptions, Vehicle};
 use std::hint::black_box;
 use std::time::Duration;

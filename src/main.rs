@@ -5,7 +5,8 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand, ValueEnum};
-use experiments::replay::{parse_rotor_csv, save_replay_csv, save_trajectory_csv};
+use experiments::replay::{save_replay_csv, save_trajectory_csv};
+use flight::replay::parse_rotor_csv;
 use experiments::store::{slug, write_bytes};
 use quad_dynamics::params::PAPER_VEHICLE_TOML;
 use quad_dynamics::state::idx;
@@ -293,7 +294,7 @@ fn simulate(args: SimulateArgs) -> Result<()> {
     let start = Instant::now();
     // The CSV is written while the plant flies (a second thread formats finished rows).
     let traj = save_replay_csv(&args.out, &vehicle, &schedule, &integrator, &opts).map_err(|e| match e {
-        experiments::ExperimentError::Dynamics(_) => anyhow::Error::new(e).context("simulation stopped"),
+        flight::ReplayError::Dynamics(_) => anyhow::Error::new(e).context("simulation stopped"),
         e => e.into(),
     })?;
     let wall = start.elapsed().as_secs_f64();
@@ -316,9 +317,9 @@ fn simulate(args: SimulateArgs) -> Result<()> {
 }
 
 fn fly(args: FlyArgs) -> Result<()> {
-    use experiments::config::{ExperimentConfig, STAR_TOML};
-    use experiments::flight::AXES;
-    use experiments::trajectory::Path;
+    use flight::config::{ExperimentConfig, STAR_TOML};
+    use flight::AXES;
+    use flight::trajectory::Path;
     let vehicle = load_vehicle(&args.vehicle)?;
     let (cfg_text, cfg_name) = read_or_default(&args.config, ("configs/star.toml", STAR_TOML))?;
     let cfg =
@@ -328,7 +329,7 @@ fn fly(args: FlyArgs) -> Result<()> {
     let default_controller = if args.pinn_weights.is_some() {
         (
             "configs/controllers/pid-tuned.toml",
-            experiments::run::bundled_controller("pid-tuned").expect("bundled"),
+            flight::controllers::bundled_controller("pid-tuned").expect("bundled"),
         )
     } else {
         ("configs/controllers/pid-reference.toml", control_pid::cascade::REFERENCE_PID_TOML)
@@ -343,14 +344,14 @@ fn fly(args: FlyArgs) -> Result<()> {
     let start = Instant::now();
     let name = controller.name().to_string();
     let flight = match &args.pinn_weights {
-        None => experiments::flight::fly_in(&controller, &vehicle, &path, &opts, &conditions, args.seed),
+        None => flight::fly_in(&controller, &vehicle, &path, &opts, &conditions, args.seed),
         Some(file) => {
             let Some(cascade) = controller.as_cascade().cloned() else {
                 bail!("controller file {ctl_name}: the PINN controller closes a cascade (a PID, FOPID or PID+FF file)");
             };
             let text =
                 std::fs::read_to_string(file).with_context(|| format!("reading {}", file.display()))?;
-            let controller = experiments::pinn::PinnController::from_weights(
+            let controller = flight::pinn::PinnController::from_weights(
                 &text,
                 &vehicle,
                 &path,
@@ -358,7 +359,7 @@ fn fly(args: FlyArgs) -> Result<()> {
                 cascade,
             )
             .with_context(|| format!("weights file {}", file.display()))?;
-            experiments::flight::fly_controller_in(
+            flight::fly_controller_in(
                 &controller,
                 &vehicle,
                 &path,
@@ -411,11 +412,11 @@ fn fly(args: FlyArgs) -> Result<()> {
 /// the options.
 fn fly_conditions(
     args: &FlyArgs,
-    cfg: &experiments::config::ExperimentConfig,
+    cfg: &flight::config::ExperimentConfig,
     opts: &SimOptions,
     vehicle: &Vehicle,
-) -> Result<experiments::conditions::Conditions> {
-    use experiments::conditions::{Conditions, ConditionsConfig, EstimatorKind, SensorProfile};
+) -> Result<flight::conditions::Conditions> {
+    use flight::conditions::{Conditions, ConditionsConfig, EstimatorKind, SensorProfile};
     let mut c = if args.config_conditions { cfg.conditions.clone() } else { ConditionsConfig::default() };
     if let Some(e) = args.estimator {
         c.estimator = match e {
@@ -436,7 +437,7 @@ fn fly_conditions(
             TurbulenceArg::Moderate => Severity::Moderate,
             TurbulenceArg::Severe => Severity::Severe,
         };
-        c.wind = experiments::conditions::dryden_at(&c.wind, severity.wind_speed_6m_m_s());
+        c.wind = flight::conditions::dryden_at(&c.wind, severity.wind_speed_6m_m_s());
     }
     if let Some(m) = args.mass_factor {
         c.mismatch.mass_factor = m;
@@ -454,8 +455,10 @@ fn fly_conditions(
 }
 
 fn run_main(args: RunArgs) -> Result<()> {
-    use experiments::config::{ExperimentConfig, STAR_TOML};
-    use experiments::run::{RunProgress, csv, markdown, prepare, run};
+    use flight::config::{ExperimentConfig, STAR_TOML};
+    use experiments::bench::RunProgress;
+    use experiments::main_job::{csv, markdown, run};
+    use flight::config::prepare;
     let (cfg_text, cfg_name) = read_or_default(&args.config, ("configs/star.toml", STAR_TOML))?;
     let mut cfg =
         ExperimentConfig::from_toml(&cfg_text).with_context(|| format!("experiment config {cfg_name}"))?;
@@ -485,7 +488,7 @@ fn run_main(args: RunArgs) -> Result<()> {
         "{prefix:8} {bar:30} {pos}/{len} epochs {msg} ({elapsed}, eta {eta})",
     )
     .expect("valid template");
-    let bars: std::sync::Mutex<Vec<(experiments::config::RunOptimizer, indicatif::ProgressBar)>> =
+    let bars: std::sync::Mutex<Vec<(flight::config::RunOptimizer, indicatif::ProgressBar)>> =
         Default::default();
     let every = (cfg.run.epochs / 10).max(1);
     let t0 = Instant::now();
@@ -572,20 +575,20 @@ config {cfg_name}, vehicle {vehicle_name}, seed {}, git {revision}
 /// Figures 4 (paths), 5 (states of the best PID-type and the best PINN flight) and 6-9 (errors).
 fn write_figures(
     dir: &Path,
-    cfg: &experiments::config::ExperimentConfig,
+    cfg: &flight::config::ExperimentConfig,
     vehicle: &Vehicle,
-    rows: &[experiments::run::RunRow],
+    rows: &[experiments::bench::RunRow],
 ) -> Result<()> {
     use experiments::figures::{Series, errors_figure, path_figure, states_figure};
-    let path = experiments::trajectory::Path::new(&cfg.trajectory)?;
+    let path = flight::trajectory::Path::new(&cfg.trajectory)?;
     let model = control_pid::FlatModel::of(vehicle);
-    let flown: Vec<(&experiments::run::RunRow, Series)> = rows
+    let flown: Vec<(&experiments::bench::RunRow, Series)> = rows
         .iter()
         .filter_map(|r| r.record.as_ref().map(|rec| (r, Series { name: r.model.as_str(), record: rec })))
         .collect();
     let all: Vec<Series> = flown.iter().map(|f| f.1).collect();
     let xy_mae =
-        |r: &experiments::run::RunRow| r.metrics.map_or(f64::INFINITY, |m| m.axes[0].mae + m.axes[1].mae);
+        |r: &experiments::bench::RunRow| r.metrics.map_or(f64::INFINITY, |m| m.axes[0].mae + m.axes[1].mae);
     let best = |pinn: bool| {
         flown
             .iter()
@@ -626,8 +629,8 @@ pub(crate) fn git_revision() -> String {
 
 fn tune(args: TuneArgs) -> Result<()> {
     use control_pid::RawController;
-    use experiments::config::{ExperimentConfig, STAR_TOML};
-    use experiments::trajectory::Path;
+    use flight::config::{ExperimentConfig, STAR_TOML};
+    use flight::trajectory::Path;
     use experiments::tune::{filter_knobs, gain_knobs, lqr_knobs, order_knobs, se3_knobs, tune_in};
     if args.max_evals == 0 {
         bail!("`--max-evals` = 0 is invalid: expected at least 1");
@@ -665,7 +668,7 @@ fn tune(args: TuneArgs) -> Result<()> {
             bail!("`--realistic`: the experiment config {cfg_name} has no non-ideal [conditions] section");
         }
         Some(
-            experiments::conditions::Conditions::new(cfg.conditions.clone(), &opts, &vehicle)
+            flight::conditions::Conditions::new(cfg.conditions.clone(), &opts, &vehicle)
                 .with_context(|| format!("experiment config {cfg_name}, [conditions]"))?,
         )
     } else {

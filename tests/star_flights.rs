@@ -3,10 +3,10 @@
 //! controllers in the ideal world and on the EKF's estimate.
 
 use control_pid::AnyController;
-use experiments::conditions::Conditions;
-use experiments::config::ExperimentConfig;
-use experiments::flight::{Flight, Perturbation, fly_in};
-use experiments::trajectory::Path;
+use flight::conditions::Conditions;
+use flight::config::ExperimentConfig;
+use flight::{Flight, Perturbation, fly_in};
+use flight::trajectory::Path;
 use quad_dynamics::Vehicle;
 
 fn flight(controller: &str, p: Perturbation) -> Flight {

@@ -1,11 +1,11 @@
-//! The controllers from Python: `ExperimentConfig` (experiments::config with its reference
+//! The controllers from Python: `ExperimentConfig` (flight::config with its reference
 //! path), `Controller` (control_pid::AnyController, stepped with `update`) and `fly`
 //! (experiments::flight, as `quadpinn fly` does).
 
 use control_pid::{AnyController, AnyControllerState, Controller as _, FlatModel, FlatOutput};
-use experiments::conditions::{Conditions, ConditionsConfig};
-use experiments::config::{ExperimentConfig, STAR_TOML};
-use experiments::trajectory::Path;
+use flight::conditions::{Conditions, ConditionsConfig};
+use flight::config::{ExperimentConfig, STAR_TOML};
+use flight::trajectory::Path;
 use nalgebra::Vector3;
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods};
 use pyo3::exceptions::{PyTypeError, PyValueError};
@@ -254,7 +254,7 @@ impl PyConfig {
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let model = FlatModel::of(&vehicle_or_paper(vehicle));
         let v: Vec<f64> =
-            times.iter().flat_map(|&t| experiments::flight::desired_at(&model, &self.path, t)).collect();
+            times.iter().flat_map(|&t| flight::desired_at(&model, &self.path, t)).collect();
         v.into_pyarray(py).reshape([times.len(), 6])
     }
 
@@ -347,13 +347,13 @@ impl PyController {
         vehicle: Option<PyRef<'_, PyVehicle>>,
         config: Option<PyRef<'_, PyConfig>>,
     ) -> PyResult<Self> {
-        let text = experiments::run::bundled_controller(name).ok_or_else(|| {
+        let text = flight::controllers::bundled_controller(name).ok_or_else(|| {
             config_error(
                 py,
                 "",
                 format!(
                     "no bundled controller `{name}`: expected one of {}",
-                    experiments::run::BUNDLED_CONTROLLERS.map(|b| b.0).join(", ")
+                    flight::controllers::BUNDLED_CONTROLLERS.map(|b| b.0).join(", ")
                 ),
                 &[],
             )
@@ -364,7 +364,7 @@ impl PyController {
     /// The names of the bundled controller files.
     #[staticmethod]
     fn bundled_names() -> Vec<&'static str> {
-        experiments::run::BUNDLED_CONTROLLERS.iter().map(|b| b.0).collect()
+        flight::controllers::BUNDLED_CONTROLLERS.iter().map(|b| b.0).collect()
     }
 
     /// The `name` of its file.
@@ -504,7 +504,7 @@ pub fn fly<'py>(
         .map_err(|e| config_error(py, "the flight's conditions", e, &[]))?;
     let path = &cfg.path;
     let flight = match &pinn {
-        None => py.detach(|| experiments::flight::fly_in(&ctl, &vehicle, path, &opts, &cond, seed)),
+        None => py.detach(|| flight::fly_in(&ctl, &vehicle, path, &opts, &cond, seed)),
         Some(plan) => {
             let Some(cascade) = ctl.as_cascade().cloned() else {
                 return Err(config_error(
@@ -514,11 +514,11 @@ pub fn fly<'py>(
                     &[],
                 ));
             };
-            let pc = experiments::pinn::PinnController {
+            let pc = flight::pinn::PinnController {
                 plan: plan.plan_for(&vehicle, path, opts.tick_hz),
                 cascade,
             };
-            py.detach(|| experiments::flight::fly_controller_in(&pc, &vehicle, path, &opts, &cond, seed))
+            py.detach(|| flight::fly_controller_in(&pc, &vehicle, path, &opts, &cond, seed))
         }
     }
     .map_err(|e| crate::convert::dynamics_error(py, "flight stopped", e))?;
@@ -530,13 +530,13 @@ pub fn fly<'py>(
 /// `desired` and `errors`, (n, 6): x, y, z, roll, pitch, yaw).
 pub fn flight_dict<'py>(
     py: Python<'py>,
-    flight: &experiments::flight::Flight,
+    flight: &flight::Flight,
     name: &str,
 ) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     d.set_item("name", name)?;
     let m = PyDict::new(py);
-    for (axis, a) in experiments::flight::AXES.iter().zip(&flight.metrics.axes) {
+    for (axis, a) in flight::AXES.iter().zip(&flight.metrics.axes) {
         m.set_item(axis, to_py(py, a)?)?;
     }
     d.set_item("metrics", m)?;

@@ -30,8 +30,8 @@ fn _quadpinn(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("STATE_DIM", quad_dynamics::STATE_DIM)?;
     m.add("REFERENCE_FIELDS", control::REFERENCE_FIELDS.to_vec())?;
     m.add("PLAN_CHANNELS", pinn::PLAN_CHANNELS.to_vec())?;
-    m.add("TRAJECTORY_COLUMNS", experiments::replay::TRAJECTORY_COLUMNS.to_vec())?;
-    m.add("AXES", experiments::flight::AXES.to_vec())?;
+    m.add("TRAJECTORY_COLUMNS", flight::replay::TRAJECTORY_COLUMNS.to_vec())?;
+    m.add("AXES", flight::AXES.to_vec())?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

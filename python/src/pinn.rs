@@ -1,18 +1,18 @@
 //! The PINN from Python: `train_pinn` (one PINN of a config's `[run]` section, as `quadpinn run`
-//! trains it: experiments::pinn::build, experiments::run::Training::tuned, pinn_core::train, then
-//! pinn_core::refine), interruptible with Ctrl-C, and `PinnPlan` (a trained or saved network,
+//! trains it: flight::training::Training::tuned and flight::training::train_pinn, the optimizer
+//! then L-BFGS), interruptible with Ctrl-C, and `PinnPlan` (a trained or saved network,
 //! pinn_core::weights, sampled as arrays).
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use experiments::conditions::Conditions;
-use experiments::config::RunOptimizer;
-use experiments::pinn::{PinnOptions, Plan, build, plan_errors};
-use experiments::run::{Bench, SweepSettings, Training, optimizer, prepare};
-use experiments::trajectory::Path;
-use fracgrad::{Divergence, DivergenceReason, Optimizer, StepInfo};
+use flight::conditions::Conditions;
+use flight::config::RunOptimizer;
+use flight::config::prepare;
+use flight::pinn::{PinnOptions, Plan, plan_errors};
+use flight::training::{SweepSettings, Training, sweep, train_pinn as train};
+use flight::trajectory::Path;
 use numpy::{IntoPyArray, PyArrayMethods};
-use pinn_core::{Head, Mlp, TrainConfig, train};
+use pinn_core::{Head, Mlp};
 use pyo3::exceptions::{PyKeyboardInterrupt, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -102,10 +102,17 @@ impl PinnPlan {
         self.text.clone()
     }
 
-    /// Writes the weights file.
+    /// Writes the weights file (through a temporary file beside it and a rename, so that it is
+    /// never seen half-written).
     fn save(&self, path: std::path::PathBuf) -> PyResult<()> {
-        experiments::store::write_bytes(&path, self.text.as_bytes())
-            .map_err(|e| pyo3::exceptions::PyOSError::new_err(format!("writing {}: {e}", path.display())))
+        let name = path.file_name().map_or_else(Default::default, |n| n.to_string_lossy().into_owned());
+        let tmp = path.with_file_name(format!(".{name}.{}.tmp", std::process::id()));
+        std::fs::write(&tmp, self.text.as_bytes())
+            .and_then(|()| std::fs::rename(&tmp, &path))
+            .map_err(|e| {
+                let _ = std::fs::remove_file(&tmp);
+                pyo3::exceptions::PyOSError::new_err(format!("writing {}: {e}", path.display()))
+            })
     }
 
     /// The names of the 10 channels of `sample`'s arrays.
@@ -157,39 +164,6 @@ impl PinnPlan {
 
     fn __repr__(&self) -> String {
         format!("PinnPlan({} parameters, {})", self.mlp.n_params(), self.precision())
-    }
-}
-
-/// An optimizer that refuses to step once `stop` is set: `pinn_core::train` then ends as at a
-/// divergence (after the configured back-offs, which restore the best weights), keeping the
-/// lowest-loss weights. The bindings' way of stopping a training from its progress callback.
-struct Stoppable<'a, O> {
-    inner: O,
-    stop: &'a AtomicBool,
-}
-
-impl<F: fracgrad::Real, O: Optimizer<F>> Optimizer<F> for Stoppable<'_, O> {
-    type State = O::State;
-
-    fn init(&self, n: usize) -> Self::State {
-        self.inner.init(n)
-    }
-
-    fn learning_rate(&self) -> f64 {
-        self.inner.learning_rate()
-    }
-
-    fn step(
-        &self,
-        lr: f64,
-        params: &mut [F],
-        grad: &[F],
-        state: &mut Self::State,
-    ) -> Result<StepInfo, Divergence> {
-        if self.stop.load(Ordering::Relaxed) {
-            return Err(Divergence { step: 0, reason: DivergenceReason::NonFiniteLoss(f64::NAN) });
-        }
-        self.inner.step(lr, params, grad, state)
     }
 }
 
@@ -264,13 +238,6 @@ pub fn train_pinn<'py>(
     let popts = PinnOptions::of_run(&r);
     let ideal = Conditions::default();
     let path = prepared.path.clone();
-    let bench = Bench {
-        vehicle: &vehicle,
-        path: &path,
-        sim: &sim,
-        pinn_cascade: &prepared.pinn_cascade,
-        conditions: &ideal,
-    };
     let t0 = std::time::Instant::now();
     let lr = match lr {
         Some(l) => l,
@@ -280,7 +247,7 @@ pub fn train_pinn<'py>(
                 eprintln!("stability sweep for {}", kind.label());
             }
             let sweep = py
-                .detach(|| bench.sweep(&popts, kind, r.frac_order, r.seed, &SweepSettings::of(&r)))
+                .detach(|| sweep(&vehicle, &path, &popts, kind, r.frac_order, r.seed, &SweepSettings::of(&r)))
                 .map_err(|e| config_error(py, &ctx, e, &[]))?;
             sweep.largest_stable.ok_or_else(|| {
                 config_error(
@@ -298,24 +265,14 @@ pub fn train_pinn<'py>(
         }
     };
     let training = Training::tuned(kind, lr, &r, r.seed);
-    let mut pinn = build::<f32>(&vehicle, &path, &popts).map_err(|e| config_error(py, &ctx, e, &[]))?;
-    let init = pinn.mlp().init::<f32>(training.seed);
-    let inner = self::optimizer(kind, lr, r.frac_order).map_err(|e| config_error(py, &ctx, e, &[]))?;
     let stop = AtomicBool::new(false);
-    let opt = Stoppable { inner, stop: &stop };
-    let tcfg = TrainConfig {
-        epochs: training.epochs,
-        schedule: training.schedule,
-        keep_best: training.keep_best,
-        backoff: training.backoff,
-        ..TrainConfig::default()
-    };
     let total = training.epochs + training.lbfgs.map_or(0, |l| l.iterations);
     let every = (total / 10).max(1);
     let mut raised: Option<PyErr> = None;
     let mut interrupted_at: Option<usize> = None;
-    // Called from the training (GIL released): takes the GIL to check for Ctrl-C and call back.
-    let report = |epoch: usize, loss: f64, raised: &mut Option<PyErr>, interrupted_at: &mut Option<usize>| {
+    // Called from the training (GIL released): takes the GIL to check for Ctrl-C and call back;
+    // an interrupt or an exception sets `stop`, which ends the optimizer's stage at its next step.
+    let mut report = |epoch: usize, loss: f64| {
         if print && (epoch.is_multiple_of(every) || epoch == total) {
             eprintln!(
                 "{}: epoch {epoch}/{total}, loss {loss:.4e} ({:.1} s)",
@@ -334,18 +291,20 @@ pub fn train_pinn<'py>(
             if let Err(e) = r {
                 stop.store(true, Ordering::Relaxed);
                 if e.is_instance_of::<PyKeyboardInterrupt>(py) {
-                    *interrupted_at = Some(epoch);
+                    interrupted_at = Some(epoch);
                 } else {
-                    *raised = Some(e);
+                    raised = Some(e);
                 }
             }
         });
     };
-    let out = py.detach(|| {
-        train(&mut pinn, &opt, init, &tcfg, |e, t, _| {
-            report(e + 1, t.total, &mut raised, &mut interrupted_at)
-        })
-    });
+    let trained = py
+        .detach(|| train(&vehicle, &path, &popts, &training, &stop, &mut report))
+        .map_err(|e| config_error(py, &ctx, e, &[]))?;
+    if let Some(e) = raised {
+        return Err(e);
+    }
+    let out = &trained.first;
     // The back-offs the interrupt caused are not the training's.
     let cut = interrupted_at.unwrap_or(usize::MAX);
     let backoffs: Vec<(usize, f64, String)> = out
@@ -358,53 +317,23 @@ pub fn train_pinn<'py>(
         Some(e) => format!("interrupted after epoch {e} (KeyboardInterrupt): the lowest-loss weights so far"),
         None => out.stop.to_string(),
     };
-    let diverged = interrupted_at.is_none() && matches!(out.stop, pinn_core::TrainStop::Diverged { .. });
-    let mut best = out.best;
-    let mut lbfgs = None;
-    let (text, precision_f64) = match training.lbfgs {
-        Some(l) if interrupted_at.is_none() && raised.is_none() && !diverged => {
-            let mut pinn64 =
-                build::<f64>(&vehicle, &path, &popts).map_err(|e| config_error(py, &ctx, e, &[]))?;
-            let init64: Vec<f64> = out.params.iter().map(|&p| f64::from(p)).collect();
-            let e0 = training.epochs;
-            let refined = py.detach(|| {
-                pinn_core::refine(&mut pinn64, init64, &l, |n, loss, _| {
-                    if n <= l.iterations {
-                        report(e0 + n, loss, &mut raised, &mut interrupted_at)
-                    }
-                })
-            });
-            match refined {
-                Ok(res) => {
-                    if res.loss < best.0 {
-                        best = (res.loss, e0 + res.best_evaluation);
-                    }
-                    lbfgs = Some((res.iterations, res.evaluations, res.stop.clone()));
-                    (pinn_core::weights::to_text(pinn64.mlp(), pinn64.head(), &res.params), true)
-                }
-                Err(e) => {
-                    lbfgs = Some((None, 0, format!("not run ({e}): the optimizer's weights")));
-                    (pinn_core::weights::to_text(pinn.mlp(), pinn.head(), &out.params), false)
-                }
-            }
-        }
-        _ => (pinn_core::weights::to_text(pinn.mlp(), pinn.head(), &out.params), false),
+    let diverged = interrupted_at.is_none() && trained.diverged();
+    let best = trained.best();
+    let lbfgs = match &trained.refined {
+        None => None,
+        Some(Ok((_, res))) => Some((res.iterations, res.evaluations, res.stop.clone())),
+        Some(Err(e)) => Some((None, 0, format!("not run ({e}): the optimizer's weights"))),
     };
-    if let Some(e) = raised {
-        return Err(e);
-    }
+    let text = trained.weights_text();
     let train_s = t0.elapsed().as_secs_f64();
     let plan = PinnPlan::of_text(
         py,
         &text,
         &PyConfig { inner: cfg.clone(), path: path.clone(), name: pcfg.name.clone() },
     )?;
-    let errors = match &plan.params {
-        Params::F32(p) => plan_errors(&pinn, p, &vehicle, &path, 1.0 / sim.tick_hz),
-        Params::F64(p) => {
-            let pinn64 = build::<f64>(&vehicle, &path, &popts).map_err(|e| config_error(py, &ctx, e, &[]))?;
-            plan_errors(&pinn64, p, &vehicle, &path, 1.0 / sim.tick_hz)
-        }
+    let errors = match trained.refined() {
+        None => plan_errors(&trained.pinn, &out.params, &vehicle, &path, 1.0 / sim.tick_hz),
+        Some((pinn64, res)) => plan_errors(pinn64, &res.params, &vehicle, &path, 1.0 / sim.tick_hz),
     };
     let d = PyDict::new(py);
     d.set_item("model", training.model())?;
@@ -419,18 +348,18 @@ pub fn train_pinn<'py>(
     d.set_item("diverged", diverged)?;
     d.set_item("backoffs", backoffs)?;
     d.set_item("lbfgs", lbfgs)?;
-    d.set_item("precision", if precision_f64 { "f64" } else { "f32" })?;
+    d.set_item("precision", plan.precision())?;
     d.set_item("losses", out.history.iter().map(|t| t.total).collect::<Vec<f64>>().into_pyarray(py))?;
     d.set_item("plan_errors", to_py(py, &errors)?)?;
     d.set_item("train_s", train_s)?;
     d.set_item("weights", text)?;
     let flight = if fly && !diverged {
-        let pc = experiments::pinn::PinnController {
+        let pc = flight::pinn::PinnController {
             plan: plan.plan_for(&vehicle, &path, sim.tick_hz),
             cascade: prepared.pinn_cascade.clone(),
         };
         let f = py
-            .detach(|| experiments::flight::fly_controller_in(&pc, &vehicle, &path, &sim, &ideal, r.seed))
+            .detach(|| flight::fly_controller_in(&pc, &vehicle, &path, &sim, &ideal, r.seed))
             .map_err(|e| crate::convert::dynamics_error(py, "flight stopped", e))?;
         Some(flight_dict(py, &f, &training.model())?)
     } else {

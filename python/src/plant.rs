@@ -271,7 +271,7 @@ pub fn simulate<'py>(
     let vehicle = vehicle_or_paper(vehicle);
     let schedule = match rotor_speeds {
         None => {
-            experiments::replay::parse_rotor_csv(DEMO_ROTOR_CSV, "configs/rotor-speeds/demo.csv (built-in)")
+            flight::replay::parse_rotor_csv(DEMO_ROTOR_CSV, "configs/rotor-speeds/demo.csv (built-in)")
                 .map_err(|e| config_error(py, "", e, &[]))?
         }
         Some(obj) if obj.is_instance_of::<pyo3::types::PyString>() || obj.hasattr("__fspath__")? => {
@@ -279,7 +279,7 @@ pub fn simulate<'py>(
             let text = std::fs::read_to_string(&path).map_err(|e| {
                 pyo3::exceptions::PyOSError::new_err(format!("reading {}: {e}", path.display()))
             })?;
-            experiments::replay::parse_rotor_csv(&text, &path.display().to_string())
+            flight::replay::parse_rotor_csv(&text, &path.display().to_string())
                 .map_err(|e| config_error(py, "", e, &[]))?
         }
         Some(obj) => with_f64_values(obj, "rotor_speeds", 2, Some(5), |v, _| {
@@ -291,7 +291,7 @@ pub fn simulate<'py>(
     let opts = SimOptions { tick_hz, substep_s, duration_s: duration, latency_s };
     opts.validate().map_err(|e| dynamics_error(py, "simulation options", e))?;
     let traj = py
-        .detach(|| experiments::replay::replay(&vehicle, &schedule, &integrator, &opts))
+        .detach(|| flight::replay::replay(&vehicle, &schedule, &integrator, &opts))
         .map_err(|e| dynamics_error(py, "simulation stopped", e))?;
     trajectory_dict(py, &traj)
 }
@@ -356,7 +356,7 @@ impl Core {
 fn wind_from(py: Python<'_>, wind: Option<&Bound<'_, PyAny>>, seed: u64, duration_s: f64) -> PyResult<Wind> {
     let Some(w) = wind else { return Ok(Wind::None) };
     let cfg: WindConfig = to_toml(w, "wind")?.try_into().map_err(|e| config_error(py, "wind", e, &[]))?;
-    experiments::conditions::wind_of(&cfg, seed, duration_s).map_err(|e| dynamics_error(py, "wind", e))
+    flight::conditions::wind_of(&cfg, seed, duration_s).map_err(|e| dynamics_error(py, "wind", e))
 }
 
 /// Checks the tick period and sub-step of a step-by-step simulator.

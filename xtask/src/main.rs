@@ -147,7 +147,7 @@ fn run_ablate(args: AblateArgs) -> Result<()> {
 }
 
 fn run_report(args: ReportArgs) -> Result<()> {
-    let report = experiments::report::build(&args.dirs)?;
+    let report = experiments::grid::report::build(&args.dirs)?;
     let out = args.out.unwrap_or_else(|| args.dirs[0].join("report"));
     report.write(&out).with_context(|| format!("writing the report to {}", out.display()))?;
     print!("{}", report.markdown);

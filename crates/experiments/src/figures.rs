@@ -8,8 +8,8 @@ use quad_dynamics::Trajectory;
 use quad_dynamics::rotation::wrap_angle;
 use quad_dynamics::state::idx;
 
-use crate::flight::{AXES, desired_at};
-use crate::trajectory::Path;
+use flight::trajectory::Path;
+use flight::{AXES, desired_at};
 
 /// A flown trajectory with its name.
 #[derive(Debug, Clone, Copy)]

@@ -28,9 +28,9 @@
 use control_pid::{AnyController, RawCascade, RawController, RawGeometric, RawLqr};
 use quad_dynamics::{SimOptions, Vehicle};
 
-use crate::conditions::Conditions;
-use crate::flight::{Flight, Perturbation, fly, fly_in, is_clean};
-use crate::trajectory::Path;
+use flight::conditions::Conditions;
+use flight::trajectory::Path;
+use flight::{Flight, Perturbation, fly, fly_in, is_clean};
 
 /// What a knob moves.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -425,7 +425,7 @@ pub fn tune_in<R: Tunable>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::ExperimentConfig;
+    use flight::config::ExperimentConfig;
 
     #[test]
     fn a_short_search_is_deterministic_and_never_worse() {

@@ -10,7 +10,7 @@ use std::sync::Mutex;
 use experiments::grid::{
     ABLATION_TOML, AblateOptions, Grid, GridConfig, GridError, GridEvent, Shard, Unit, ablate, load,
 };
-use experiments::run::Outcome;
+use experiments::bench::Outcome;
 use quad_dynamics::Vehicle;
 
 /// The paper's grid shrunk: both activations, depths 6 and 4 of width 4, every optimizer and
@@ -131,7 +131,7 @@ fn shards_cover_the_grid_once_and_merge_to_the_whole() {
     }
 
     // The report merges the shards into the whole grid's tables.
-    let report = experiments::report::build(&parts).unwrap();
+    let report = experiments::grid::report::build(&parts).unwrap();
     let md = &report.markdown;
     assert!(md.contains(&format!("{} of {} runs found.", grid.units().len(), grid.units().len())), "{md}");
     for t in [1, 2, 3, 4, 7, 8] {
@@ -145,12 +145,12 @@ fn shards_cover_the_grid_once_and_merge_to_the_whole() {
         "the paper's Table 1 beside ours"
     );
     assert!(md.contains("| *paper: PID* | 4.841 |"));
-    let whole_report = experiments::report::build(std::slice::from_ref(&whole)).unwrap();
+    let whole_report = experiments::grid::report::build(std::slice::from_ref(&whole)).unwrap();
     assert_eq!(whole_report.csv.lines().count(), report.csv.lines().count());
     assert!(report.figures.iter().any(|f| f.0 == "fig6_errors_tanh_d6_tuned.svg"));
     assert!(report.figures.iter().any(|f| f.0 == "fig4_path.svg"));
     // A shard missing is reported, not hidden.
-    let partial = experiments::report::build(&parts[..2]).unwrap();
+    let partial = experiments::grid::report::build(&parts[..2]).unwrap();
     assert!(partial.markdown.contains("missing: run the grid again with --resume"));
     // Directories of two different grids do not merge.
     let other = scratch("other");
@@ -158,7 +158,7 @@ fn shards_cover_the_grid_once_and_merge_to_the_whole() {
     let small = Grid::new(one_seed, Vehicle::paper(), &|_| None).unwrap();
     ablate(&small, &AblateOptions { shard: Shard { index: 1, count: 40 }, ..opts(&other, 1) }, &|_| {})
         .unwrap();
-    let mixed = experiments::report::build(&[whole.clone(), other.clone()]).unwrap_err();
+    let mixed = experiments::grid::report::build(&[whole.clone(), other.clone()]).unwrap_err();
     assert!(matches!(mixed, GridError::DifferentGrid { .. }), "{mixed}");
     std::fs::remove_dir_all(other).unwrap();
     for d in parts.into_iter().chain([whole]) {

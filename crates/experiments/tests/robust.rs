@@ -7,14 +7,14 @@ mod common;
 use common::contents;
 use std::path::{Path, PathBuf};
 
-use experiments::conditions::{Conditions, ConditionsConfig, EstimatorKind};
-use experiments::config::ExperimentConfig;
-use experiments::flight::{CrashReason, Perturbation, fly, fly_in};
+use flight::conditions::{Conditions, ConditionsConfig, EstimatorKind};
+use flight::config::ExperimentConfig;
+use flight::{CrashReason, Perturbation, fly, fly_in};
 use experiments::robust::report;
 use experiments::robust::{
     ControllerId, FlightOutcome, ROBUST_TOML, RobustConfig, RobustOptions, Study, StudyError, load, run_study,
 };
-use experiments::trajectory::Path as RefPath;
+use flight::trajectory::Path as RefPath;
 use quad_dynamics::Vehicle;
 
 const PID: &str = include_str!("../../../configs/controllers/pid-reference.toml");
@@ -272,7 +272,7 @@ fn the_estimate_on_the_star_stays_within_the_stated_bounds() {
     let cfg = ExperimentConfig::star();
     let path = RefPath::new(&cfg.trajectory).unwrap();
     let opts = cfg.sim.options();
-    let text = experiments::run::bundled_controller("pid-realistic").unwrap();
+    let text = flight::controllers::bundled_controller("pid-realistic").unwrap();
     let pid = control_pid::Cascade::from_toml(text, &vehicle, 1.0 / opts.tick_hz).unwrap();
     for (world, pos_rms, att_rms) in [("indoor", 0.01, 5e-3), ("outdoor", 0.3, 0.04)] {
         let c = conditions(&format!("estimator = \"ekf\"\nsensors = \"{world}\"\n"), &vehicle, &opts);

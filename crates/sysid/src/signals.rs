@@ -186,7 +186,7 @@ impl Signals {
         self.usable.iter().filter(|&&u| u).count()
     }
 
-    /// Reads a flight log in any format [`flightlog::read`] knows (default read options) and
+    /// Reads a flight log in any format [`flightlog::read()`] knows (default read options) and
     /// extracts its signals with [`Signals::from_log`]: what the examples and commands do for
     /// every file they are given (they open it; this crate does no file IO).
     ///

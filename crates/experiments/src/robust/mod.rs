@@ -33,13 +33,15 @@ use quad_dynamics::{DynamicsError, SimOptions, Vehicle, WindConfig};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::conditions::{Conditions, ConditionsConfig, ConditionsError};
-use crate::config::{ExperimentConfig, RunConfig, RunOptimizer, SimConfig};
-use crate::flight::{Crash, CrashLimits, CrashReason, EstimationErrors, Metrics, fly_controller_in, fly_in};
-use crate::pinn::{PinnController, PinnOptions};
-use crate::run::{Bench, Prepared, RunError, RunRow, prepare, resolve_cascade};
+use flight::conditions::{Conditions, ConditionsConfig, ConditionsError};
+use flight::config::{ExperimentConfig, Prepared, RunConfig, RunOptimizer, SimConfig, prepare};
+use flight::controllers::resolve_cascade;
+use flight::pinn::{PinnController, PinnOptions};
+use flight::trajectory::TrajectoryConfig;
+use flight::{Crash, CrashLimits, CrashReason, EstimationErrors, Metrics, RunError, fly_controller_in, fly_in};
+
+use crate::bench::{Bench, RunRow};
 use crate::store::{ReadError, json, json_files, read_json, slug, write_bytes};
-use crate::trajectory::TrajectoryConfig;
 
 /// configs/robust.toml, compiled in: the default study.
 pub const ROBUST_TOML: &str = include_str!("../../../../configs/robust.toml");
@@ -571,7 +573,7 @@ fn swept(base: &ConditionsConfig, parameter: SweepParameter, v: f64) -> Result<C
             if !(v.is_finite() && v >= 0.0) {
                 return Err("a wind speed >= 0 m/s".into());
             }
-            c.wind = if v == 0.0 { WindConfig::None } else { crate::conditions::dryden_at(&base.wind, v) };
+            c.wind = if v == 0.0 { WindConfig::None } else { flight::conditions::dryden_at(&base.wind, v) };
         }
         SweepParameter::MassFactor => c.mismatch.mass_factor = v,
     }

@@ -6,7 +6,7 @@ use control_pid::{Cascade, CascadeCommand, CascadeState, Controller, FlatModel};
 use pinn_core::{Activation, Head, LossKind, Mlp, MlpConfig, Pinn, QuadLoss, QuadModel, QuadWeights, Scalar};
 use quad_dynamics::{Mixer, StateVector, Vehicle};
 
-use crate::flight::desired_at;
+use crate::desired_at;
 use crate::trajectory::Path;
 
 /// The PINN options of the spec. `paper()` is the literal paper cell; `tuned()` the options a
@@ -385,12 +385,12 @@ mod tests {
         .unwrap();
         let plan = Plan::sample(&pinn, &out.params, &vehicle, &path, opts.tick_hz);
         let controller = PinnController { plan, cascade: pid };
-        let f = crate::flight::fly_controller(
+        let f = crate::fly_controller(
             &controller,
             &vehicle,
             &path,
             &opts,
-            crate::flight::Perturbation::default(),
+            crate::Perturbation::default(),
         )
         .unwrap();
         // Saved and loaded, the network flies the same flight to the bit.
@@ -402,7 +402,7 @@ mod tests {
             ..controller
         };
         let again =
-            crate::flight::fly_controller(&loaded, &vehicle, &path, &opts, Default::default()).unwrap();
+            crate::fly_controller(&loaded, &vehicle, &path, &opts, Default::default()).unwrap();
         assert_eq!(again.metrics, f.metrics);
         // Measured when written: x, y MAE 9.0e-3 and 9.6e-3 m.
         assert_eq!(f.clipped_ticks, 0);

@@ -12,13 +12,14 @@ use control_pid::FlatModel;
 use quad_dynamics::{Trajectory, Vehicle};
 use serde::Serialize;
 
-use crate::config::RunOptimizer;
+use flight::AXES;
+use flight::config::RunOptimizer;
+use flight::replay::read_trajectory_csv;
+
+use super::paper::{PaperRow, SCALES, TABLE_PAIRS, TablePair, paper_rows};
+use super::{Cell, Grid, GridConfig, GridError, Hyper, RunRecord, SweepRecord, Unit, load};
+use crate::bench::Outcome;
 use crate::figures::{Series, errors_figure, path_figure, states_figure};
-use crate::flight::AXES;
-use crate::grid::{Cell, Grid, GridConfig, GridError, Hyper, RunRecord, SweepRecord, Unit, load};
-use crate::paper::{PaperRow, SCALES, TABLE_PAIRS, TablePair, paper_rows};
-use crate::replay::read_trajectory_csv;
-use crate::run::Outcome;
 use crate::store::write_bytes;
 
 /// Mean and spread of one number over the seeds of a cell.
@@ -339,7 +340,7 @@ fn figures(
     runs: &BTreeMap<String, RunRecord>,
     trajectories: &BTreeMap<String, PathBuf>,
 ) -> Result<Vec<(String, String)>, GridError> {
-    let path = crate::trajectory::Path::new(&cfg.trajectory).map_err(crate::run::RunError::from)?;
+    let path = flight::trajectory::Path::new(&cfg.trajectory).map_err(flight::RunError::from)?;
     let model = FlatModel::of(vehicle);
     let load = |id: &str| -> Result<Option<Trajectory>, GridError> {
         let Some(f) = trajectories.get(id) else { return Ok(None) };
@@ -348,7 +349,7 @@ fn figures(
             .map(Some)
             .map_err(|e| GridError::Corrupt { file: f.clone(), message: e.to_string() })
     };
-    let xy = |m: Option<crate::flight::Metrics>| m.map_or(f64::INFINITY, |m| m.axes[0].mae + m.axes[1].mae);
+    let xy = |m: Option<flight::Metrics>| m.map_or(f64::INFINITY, |m| m.axes[0].mae + m.axes[1].mae);
     // The baselines' flights: (model, x + y MAE, trajectory).
     let mut base = Vec::new();
     for (u, agg) in units.iter().filter(|u| matches!(u, Unit::Baseline(_))).zip(baselines) {
@@ -615,13 +616,13 @@ mod tests {
 
     #[test]
     fn a_plateau_is_counted_like_a_divergence_and_kept_out_of_the_means() {
-        use crate::flight::Metrics;
+        use flight::Metrics;
         use crate::grid::{Cell, Hyper, RunRecord, Unit};
-        use crate::run::{Outcome, RunRow};
+        use crate::bench::{Outcome, RunRow};
         let cell = Cell {
             activation: "sigmoid".into(),
             depth: 6,
-            optimizer: crate::config::RunOptimizer::Sgd,
+            optimizer: flight::config::RunOptimizer::Sgd,
             hyper: Hyper::Paper,
         };
         let record = |seed: u64, outcome: Outcome, error: f64| {

@@ -5,7 +5,7 @@
 use pinn_core::Activation;
 
 /// The data file, compiled in.
-pub const PAPER_TABLES_CSV: &str = include_str!("../data/paper-tables.csv");
+pub const PAPER_TABLES_CSV: &str = include_str!("../../data/paper-tables.csv");
 
 /// One row of one of the paper's tables, in the paper's printed units (see [`SCALES`]).
 #[derive(Debug, Clone, PartialEq)]

@@ -24,7 +24,7 @@ use quad_dynamics::sensors::{Sensors, SensorsConfig};
 use quad_dynamics::{MotorModel, SimOptions, Vehicle, Wind, WindConfig};
 use serde::{Deserialize, Serialize};
 
-use crate::flight::CrashLimits;
+use crate::CrashLimits;
 
 /// What the controller flies on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]

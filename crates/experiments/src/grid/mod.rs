@@ -27,6 +27,9 @@
 //! unit's. A shard computes the sweeps its own units need (the sweeps are deterministic, so two
 //! shards that both need one write identical files).
 
+pub mod paper;
+pub mod report;
+
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path as FsPath, PathBuf};
 
@@ -35,19 +38,19 @@ use quad_dynamics::{SimOptions, Vehicle};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::conditions::ConditionsConfig;
-use crate::config::{ExperimentConfig, RunConfig, RunOptimizer, SimConfig};
-use crate::pinn::PinnOptions;
+use flight::RunError;
+use flight::conditions::ConditionsConfig;
+use flight::config::{ExperimentConfig, Prepared, RunConfig, RunOptimizer, SimConfig, prepare};
+use flight::pinn::PinnOptions;
+use flight::training::{MAX_DEPTH, MAX_WIDTH, SweepSettings, Training, check_training_size, sweep};
+use flight::trajectory::TrajectoryConfig;
+
+use crate::bench::{Bench, RunRow, no_stable_rate};
 use crate::replay::save_trajectory_csv;
-use crate::run::{
-    Bench, MAX_DEPTH, MAX_WIDTH, Prepared, RunError, RunRow, SweepSettings, Training, check_training_size,
-    no_stable_rate, prepare,
-};
 use crate::store::{ReadError, json, json_files, read_json, slug, write_bytes};
-use crate::trajectory::TrajectoryConfig;
 
 /// configs/ablation.toml, compiled in: the paper's grid.
-pub const ABLATION_TOML: &str = include_str!("../../../configs/ablation.toml");
+pub const ABLATION_TOML: &str = include_str!("../../../../configs/ablation.toml");
 
 /// The two kinds of PINN cell.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
@@ -538,7 +541,7 @@ impl Grid {
     pub fn cost(&self, unit: &Unit) -> f64 {
         match unit {
             Unit::Baseline(_) => 0.0,
-            Unit::Pinn { cell, .. } => crate::run::parameter_bound(&vec![self.cfg.grid.width; cell.depth]),
+            Unit::Pinn { cell, .. } => flight::training::parameter_bound(&vec![self.cfg.grid.width; cell.depth]),
         }
     }
 
@@ -601,7 +604,8 @@ impl Grid {
         let t0 = std::time::Instant::now();
         let r = &self.cfg.run;
         let opts = self.options(&key.activation, key.depth, Hyper::Tuned);
-        let s = self.bench().sweep(&opts, key.optimizer, r.frac_order, r.seed, &SweepSettings::of(r))?;
+        let (v, path) = (&self.vehicle, &self.prepared.path);
+        let s = sweep(v, path, &opts, key.optimizer, r.frac_order, r.seed, &SweepSettings::of(r))?;
         let points = s
             .points
             .iter()

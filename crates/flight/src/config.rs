@@ -1,10 +1,18 @@
-//! Experiment configs (configs/star.toml and the like): the trajectory and the simulation rates.
+//! Experiment configs (configs/star.toml and the like): the trajectory, the simulation rates, the
+//! `[run]` section (the controllers and the PINN recipe) and the `[conditions]`; [`prepare`]
+//! validates one and resolves its controllers before any work.
 
-use quad_dynamics::SimOptions;
+use control_pid::{AnyController, Cascade};
+use quad_dynamics::{SimOptions, Vehicle};
 use serde::{Deserialize, Serialize};
 
-use crate::conditions::ConditionsConfig;
-use crate::trajectory::TrajectoryConfig;
+use crate::RunError;
+use crate::conditions::{Conditions, ConditionsConfig};
+use crate::controllers::{resolve_cascade, resolve_controller};
+use crate::training::{
+    MAX_BACKOFFS, MAX_EPOCHS, MAX_LBFGS_MEMORY, MAX_SWEEP_RATES, check_lbfgs_size, check_training_size,
+};
+use crate::trajectory::{Path, TrajectoryConfig};
 
 /// The `[sim]` section.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -163,4 +171,85 @@ impl ExperimentConfig {
     pub fn star() -> Self {
         Self::from_toml(STAR_TOML).expect("the bundled star config parses")
     }
+}
+
+/// A validated run: the trajectory, the named baseline cascades and the PINN's cascade.
+#[derive(Debug, Clone)]
+pub struct Prepared {
+    /// The reference trajectory.
+    pub path: Path,
+    /// Baselines by name.
+    pub baselines: Vec<(String, AnyController)>,
+    /// The cascade the PINN controller closes.
+    pub pinn_cascade: Cascade,
+    /// The config's `[conditions]`, validated (the ideal world when absent).
+    pub conditions: Conditions,
+}
+
+/// Validates the `[run]` section and resolves the controllers before any work starts.
+/// `read(name)` returns the text of a non-bundled controller (a path).
+pub fn prepare(
+    cfg: &ExperimentConfig,
+    vehicle: &Vehicle,
+    read: &dyn Fn(&str) -> Option<String>,
+) -> Result<Prepared, RunError> {
+    let r = &cfg.run;
+    let bad = |name, value: String, expected: &str| {
+        Err(RunError::InvalidRun { name, value, expected: expected.to_string() })
+    };
+    check_training_size(r.epochs, r.points, &r.hidden)?;
+    if !(r.adam_lr.is_finite() && r.adam_lr > 0.0) {
+        return bad("adam_lr", r.adam_lr.to_string(), "a finite learning rate > 0");
+    }
+    if !(r.frac_order > 0.0 && r.frac_order < 2.0) {
+        return bad("frac_order", r.frac_order.to_string(), "an order alpha in (0, 2)");
+    }
+    if !(r.sweep_lr[0] > 0.0 && r.sweep_lr[0] < r.sweep_lr[1] && r.sweep_lr[1].is_finite()) {
+        return bad("sweep_lr", format!("{:?}", r.sweep_lr), "[lo, hi] with 0 < lo < hi");
+    }
+    if r.sweep_per_decade == 0 {
+        return bad("sweep_per_decade", "0".into(), "at least 1");
+    }
+    let sweep_points = (r.sweep_lr[1] / r.sweep_lr[0]).log10() * r.sweep_per_decade as f64;
+    if sweep_points > MAX_SWEEP_RATES as f64 {
+        return bad(
+            "sweep_per_decade",
+            r.sweep_per_decade.to_string(),
+            &format!(
+                "at most {MAX_SWEEP_RATES} learning rates in the sweep: <= {} per decade over [{:e}, {:e}]",
+                (MAX_SWEEP_RATES as f64 / (r.sweep_lr[1] / r.sweep_lr[0]).log10()).floor(),
+                r.sweep_lr[0],
+                r.sweep_lr[1]
+            ),
+        );
+    }
+    if !(1..=MAX_EPOCHS).contains(&r.sweep_epochs) {
+        return bad("sweep_epochs", r.sweep_epochs.to_string(), &format!("1 to {MAX_EPOCHS}"));
+    }
+    if r.backoffs > MAX_BACKOFFS {
+        return bad("backoffs", r.backoffs.to_string(), &format!("0 to {MAX_BACKOFFS}"));
+    }
+    if r.lbfgs_iters > MAX_EPOCHS {
+        return bad("lbfgs_iters", r.lbfgs_iters.to_string(), &format!("0 to {MAX_EPOCHS}"));
+    }
+    if !(1..=MAX_LBFGS_MEMORY).contains(&r.lbfgs_memory) {
+        return bad("lbfgs_memory", r.lbfgs_memory.to_string(), &format!("1 to {MAX_LBFGS_MEMORY}"));
+    }
+    if r.lbfgs_iters > 0 {
+        check_lbfgs_size(r.lbfgs_iters, r.lbfgs_memory, r.points, &r.hidden)?;
+    }
+    let path = Path::new(&cfg.trajectory)?;
+    // The rates against the flight's real length, before any work.
+    cfg.sim.options().validate()?;
+    SimOptions { duration_s: path.duration(), ..cfg.sim.options() }
+        .validate()
+        .map_err(|source| RunError::FlightTooLong { duration_s: path.duration(), source })?;
+    let dt = 1.0 / cfg.sim.tick_hz;
+    let mut baselines = Vec::new();
+    for name in &r.controllers {
+        baselines.push((name.clone(), resolve_controller(name, vehicle, dt, read)?));
+    }
+    let pinn_cascade = resolve_cascade(&r.pinn_cascade, vehicle, dt, read)?;
+    let conditions = Conditions::new(cfg.conditions.clone(), &cfg.sim.options(), vehicle)?;
+    Ok(Prepared { path, baselines, pinn_cascade, conditions })
 }

@@ -5,9 +5,9 @@
 //! Run: `cargo run --release -p experiments --example fopid_sweep`
 
 use control_pid::{Cascade, RawCascade};
-use experiments::config::ExperimentConfig;
-use experiments::flight::{Perturbation, fly};
-use experiments::trajectory::Path;
+use flight::config::ExperimentConfig;
+use flight::{Perturbation, fly};
+use flight::trajectory::Path;
 use quad_dynamics::Vehicle;
 
 fn main() {

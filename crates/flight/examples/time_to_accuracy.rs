@@ -19,10 +19,10 @@
 use std::collections::HashMap;
 use std::time::{Duration, Instant};
 
-use experiments::config::{ExperimentConfig, RunOptimizer};
-use experiments::pinn::{PinnOptions, PlanErrors, build, plan_errors};
-use experiments::run::{optimizer, schedule};
-use experiments::trajectory::Path;
+use flight::config::{ExperimentConfig, RunOptimizer};
+use flight::pinn::{PinnOptions, PlanErrors, build, plan_errors};
+use flight::training::{optimizer, schedule};
+use flight::trajectory::Path;
 use pinn_core::{LbfgsConfig, TrainConfig, refine, train};
 use quad_dynamics::Vehicle;
 

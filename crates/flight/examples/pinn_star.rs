@@ -10,12 +10,12 @@
 //! (defaults 10000 256 0 adam 1e-3; OPTIMIZER one of adam, sgd, rlfgd, cfgd, glfgd).
 
 use control_pid::Cascade;
-use experiments::config::ExperimentConfig;
-use experiments::config::RunOptimizer;
-use experiments::flight::{AXES, Flight, Perturbation, fly, fly_with};
-use experiments::pinn::{PinnOptions, Plan, build, plan_errors};
-use experiments::run::{optimizer, schedule};
-use experiments::trajectory::Path;
+use flight::config::ExperimentConfig;
+use flight::config::RunOptimizer;
+use flight::{AXES, Flight, Perturbation, fly, fly_with};
+use flight::pinn::{PinnOptions, Plan, build, plan_errors};
+use flight::training::{optimizer, schedule};
+use flight::trajectory::Path;
 use pinn_core::{TrainConfig, train};
 use quad_dynamics::Vehicle;
 use std::time::Instant;
