@@ -5,8 +5,8 @@
 use control_pid::AnyController;
 use flight::conditions::Conditions;
 use flight::config::ExperimentConfig;
-use flight::{Flight, Perturbation, fly_in};
 use flight::trajectory::Path;
+use flight::{Flight, Perturbation, fly_in};
 use quad_dynamics::Vehicle;
 
 fn flight(controller: &str, p: Perturbation) -> Flight {

@@ -253,8 +253,7 @@ impl PyConfig {
         vehicle: Option<PyRef<'py, PyVehicle>>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let model = FlatModel::of(&vehicle_or_paper(vehicle));
-        let v: Vec<f64> =
-            times.iter().flat_map(|&t| flight::desired_at(&model, &self.path, t)).collect();
+        let v: Vec<f64> = times.iter().flat_map(|&t| flight::desired_at(&model, &self.path, t)).collect();
         v.into_pyarray(py).reshape([times.len(), 6])
     }
 
@@ -514,10 +513,8 @@ pub fn fly<'py>(
                     &[],
                 ));
             };
-            let pc = flight::pinn::PinnController {
-                plan: plan.plan_for(&vehicle, path, opts.tick_hz),
-                cascade,
-            };
+            let pc =
+                flight::pinn::PinnController { plan: plan.plan_for(&vehicle, path, opts.tick_hz), cascade };
             py.detach(|| flight::fly_controller_in(&pc, &vehicle, path, &opts, &cond, seed))
         }
     }

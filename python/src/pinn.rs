@@ -9,7 +9,7 @@ use flight::conditions::Conditions;
 use flight::config::RunOptimizer;
 use flight::config::prepare;
 use flight::pinn::{PinnOptions, Plan, plan_errors};
-use flight::training::{SweepSettings, Training, sweep, train_pinn as train};
+use flight::training::{Refined, SweepSettings, Training, sweep, train_pinn as train};
 use flight::trajectory::Path;
 use numpy::{IntoPyArray, PyArrayMethods};
 use pinn_core::{Head, Mlp};
@@ -107,12 +107,10 @@ impl PinnPlan {
     fn save(&self, path: std::path::PathBuf) -> PyResult<()> {
         let name = path.file_name().map_or_else(Default::default, |n| n.to_string_lossy().into_owned());
         let tmp = path.with_file_name(format!(".{name}.{}.tmp", std::process::id()));
-        std::fs::write(&tmp, self.text.as_bytes())
-            .and_then(|()| std::fs::rename(&tmp, &path))
-            .map_err(|e| {
-                let _ = std::fs::remove_file(&tmp);
-                pyo3::exceptions::PyOSError::new_err(format!("writing {}: {e}", path.display()))
-            })
+        std::fs::write(&tmp, self.text.as_bytes()).and_then(|()| std::fs::rename(&tmp, &path)).map_err(|e| {
+            let _ = std::fs::remove_file(&tmp);
+            pyo3::exceptions::PyOSError::new_err(format!("writing {}: {e}", path.display()))
+        })
     }
 
     /// The names of the 10 channels of `sample`'s arrays.
@@ -321,7 +319,7 @@ pub fn train_pinn<'py>(
     let best = trained.best();
     let lbfgs = match &trained.refined {
         None => None,
-        Some(Ok((_, res))) => Some((res.iterations, res.evaluations, res.stop.clone())),
+        Some(Ok(Refined { outcome: res, .. })) => Some((res.iterations, res.evaluations, res.stop.clone())),
         Some(Err(e)) => Some((None, 0, format!("not run ({e}): the optimizer's weights"))),
     };
     let text = trained.weights_text();
@@ -333,7 +331,9 @@ pub fn train_pinn<'py>(
     )?;
     let errors = match trained.refined() {
         None => plan_errors(&trained.pinn, &out.params, &vehicle, &path, 1.0 / sim.tick_hz),
-        Some((pinn64, res)) => plan_errors(pinn64, &res.params, &vehicle, &path, 1.0 / sim.tick_hz),
+        Some(Refined { pinn, outcome }) => {
+            plan_errors(pinn, &outcome.params, &vehicle, &path, 1.0 / sim.tick_hz)
+        }
     };
     let d = PyDict::new(py);
     d.set_item("model", training.model())?;

@@ -270,10 +270,8 @@ pub fn simulate<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     let vehicle = vehicle_or_paper(vehicle);
     let schedule = match rotor_speeds {
-        None => {
-            flight::replay::parse_rotor_csv(DEMO_ROTOR_CSV, "configs/rotor-speeds/demo.csv (built-in)")
-                .map_err(|e| config_error(py, "", e, &[]))?
-        }
+        None => flight::replay::parse_rotor_csv(DEMO_ROTOR_CSV, "configs/rotor-speeds/demo.csv (built-in)")
+            .map_err(|e| config_error(py, "", e, &[]))?,
         Some(obj) if obj.is_instance_of::<pyo3::types::PyString>() || obj.hasattr("__fspath__")? => {
             let path: std::path::PathBuf = obj.extract()?;
             let text = std::fs::read_to_string(&path).map_err(|e| {

@@ -6,11 +6,11 @@
 //! Run: `cargo run --release -p experiments --example adam_sweep -- [SEEDS...]` (default 0 1 2;
 //! the runs go side by side on rayon's pool).
 
+use experiments::bench::Bench;
 use flight::conditions::Conditions;
+use flight::config::prepare;
 use flight::config::{ExperimentConfig, RunOptimizer};
 use flight::pinn::PinnOptions;
-use experiments::bench::Bench;
-use flight::config::prepare;
 use flight::training::{SweepSettings, Training, sweep};
 use pinn_core::Schedule;
 use quad_dynamics::Vehicle;
@@ -34,8 +34,16 @@ fn main() {
     };
     let r = &cfg.run;
     let opts = PinnOptions { hidden: vec![128; 6], points: r.points, ..PinnOptions::tuned() };
-    let sweep = sweep(&vehicle, &prepared.path, &opts, RunOptimizer::Adam, r.frac_order, r.seed, &SweepSettings::of(r))
-        .expect("sweep");
+    let sweep = sweep(
+        &vehicle,
+        &prepared.path,
+        &opts,
+        RunOptimizer::Adam,
+        r.frac_order,
+        r.seed,
+        &SweepSettings::of(r),
+    )
+    .expect("sweep");
     for p in &sweep.points {
         println!(
             "sweep lr {:.1e}: {} ({} -> {:.4e})",

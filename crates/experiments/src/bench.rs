@@ -6,10 +6,10 @@ use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
 use control_pid::{AnyController, Cascade, ControllerKind};
-use flight::config::{RunConfig, RunOptimizer};
 use flight::conditions::Conditions;
+use flight::config::{RunConfig, RunOptimizer};
 use flight::pinn::{PinnController, PinnOptions, Plan, PlanErrors, plan_errors};
-use flight::training::{SweepSettings, Training, sweep, train_pinn};
+use flight::training::{Refined, SweepSettings, Training, sweep, train_pinn};
 use flight::trajectory::Path;
 use flight::{Crash, EstimationErrors, Metrics, RunError, fly_controller_in, fly_in};
 use pinn_core::TrainStop;
@@ -296,9 +296,12 @@ impl Bench<'_> {
         };
         let mut row = match &t.refined {
             None => self.fly_trained(done, &t.pinn, &out.params, None)?,
-            Some(Ok((pinn64, r))) => {
-                let record =
-                    LbfgsRecord { iterations: r.iterations, evaluations: r.evaluations, stop: r.stop.clone() };
+            Some(Ok(Refined { pinn: pinn64, outcome: r })) => {
+                let record = LbfgsRecord {
+                    iterations: r.iterations,
+                    evaluations: r.evaluations,
+                    stop: r.stop.clone(),
+                };
                 self.fly_trained(done, pinn64, &r.params, Some(record))?
             }
             // A refinement that cannot start loses nothing: the optimizer's weights fly.
@@ -422,7 +425,8 @@ impl Bench<'_> {
             Some(r.adam_lr)
         } else {
             progress(RunProgress::Phase(format!("stability sweep for {}", kind.label())));
-            sweep(self.vehicle, self.path, popts, kind, r.frac_order, r.seed, &SweepSettings::of(r))?.largest_stable
+            sweep(self.vehicle, self.path, popts, kind, r.frac_order, r.seed, &SweepSettings::of(r))?
+                .largest_stable
         };
         let sweep_s = t0.elapsed().as_secs_f64();
         let Some(lr) = lr else {
@@ -437,4 +441,3 @@ impl Bench<'_> {
         Ok(row)
     }
 }
-

@@ -4,8 +4,8 @@
 
 use rayon::prelude::*;
 
-use flight::config::{ExperimentConfig, Prepared, prepare};
 use flight::conditions::Conditions;
+use flight::config::{ExperimentConfig, Prepared, prepare};
 use flight::pinn::PinnOptions;
 use flight::{AXES, RunError};
 use quad_dynamics::Vehicle;
@@ -53,7 +53,6 @@ pub fn run(
     }
     Ok(rows)
 }
-
 
 /// The paper-style table (Tables 1 and 2: MAE in units of 1e-2), the MSE and ISE tables, and the
 /// rotors' use (with the estimator's error for flights on an estimate).
@@ -136,4 +135,3 @@ pub fn csv(rows: &[RunRow]) -> String {
     }
     s
 }
-

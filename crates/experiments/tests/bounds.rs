@@ -3,12 +3,12 @@
 //! can do, checked before any work; and accepted configs small enough to fly here do fly (no abort,
 //! no hang). Also the grid's and the study's sizes.
 
-use flight::config::{ExperimentConfig, STAR_TOML};
-use flight::{Perturbation, fly};
 use experiments::grid::{ABLATION_TOML, Grid, GridConfig};
 use flight::RunError;
 use flight::config::prepare;
+use flight::config::{ExperimentConfig, STAR_TOML};
 use flight::training::{MAX_EPOCHS, MAX_POINTS, check_training_size};
+use flight::{Perturbation, fly};
 use proptest::prelude::*;
 use quad_dynamics::Vehicle;
 

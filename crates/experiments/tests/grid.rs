@@ -7,10 +7,10 @@ use common::contents;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
+use experiments::bench::Outcome;
 use experiments::grid::{
     ABLATION_TOML, AblateOptions, Grid, GridConfig, GridError, GridEvent, Shard, Unit, ablate, load,
 };
-use experiments::bench::Outcome;
 use quad_dynamics::Vehicle;
 
 /// The paper's grid shrunk: both activations, depths 6 and 4 of width 4, every optimizer and

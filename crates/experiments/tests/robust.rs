@@ -7,14 +7,14 @@ mod common;
 use common::contents;
 use std::path::{Path, PathBuf};
 
-use flight::conditions::{Conditions, ConditionsConfig, EstimatorKind};
-use flight::config::ExperimentConfig;
-use flight::{CrashReason, Perturbation, fly, fly_in};
 use experiments::robust::report;
 use experiments::robust::{
     ControllerId, FlightOutcome, ROBUST_TOML, RobustConfig, RobustOptions, Study, StudyError, load, run_study,
 };
+use flight::conditions::{Conditions, ConditionsConfig, EstimatorKind};
+use flight::config::ExperimentConfig;
 use flight::trajectory::Path as RefPath;
+use flight::{CrashReason, Perturbation, fly, fly_in};
 use quad_dynamics::Vehicle;
 
 const PID: &str = include_str!("../../../configs/controllers/pid-reference.toml");

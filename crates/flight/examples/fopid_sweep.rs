@@ -6,8 +6,8 @@
 
 use control_pid::{Cascade, RawCascade};
 use flight::config::ExperimentConfig;
-use flight::{Perturbation, fly};
 use flight::trajectory::Path;
+use flight::{Perturbation, fly};
 use quad_dynamics::Vehicle;
 
 fn main() {

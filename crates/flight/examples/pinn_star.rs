@@ -12,10 +12,10 @@
 use control_pid::Cascade;
 use flight::config::ExperimentConfig;
 use flight::config::RunOptimizer;
-use flight::{AXES, Flight, Perturbation, fly, fly_with};
 use flight::pinn::{PinnOptions, Plan, build, plan_errors};
 use flight::training::{optimizer, schedule};
 use flight::trajectory::Path;
+use flight::{AXES, Flight, Perturbation, fly, fly_with};
 use pinn_core::{TrainConfig, train};
 use quad_dynamics::Vehicle;
 use std::time::Instant;

@@ -385,14 +385,8 @@ mod tests {
         .unwrap();
         let plan = Plan::sample(&pinn, &out.params, &vehicle, &path, opts.tick_hz);
         let controller = PinnController { plan, cascade: pid };
-        let f = crate::fly_controller(
-            &controller,
-            &vehicle,
-            &path,
-            &opts,
-            crate::Perturbation::default(),
-        )
-        .unwrap();
+        let f = crate::fly_controller(&controller, &vehicle, &path, &opts, crate::Perturbation::default())
+            .unwrap();
         // Saved and loaded, the network flies the same flight to the bit.
         let text = pinn_core::weights::to_text(pinn.mlp(), pinn.head(), &out.params);
         let (mlp, head, params) =
@@ -401,8 +395,7 @@ mod tests {
             plan: Plan::from_network(&mlp, &head, &params, &vehicle, &path, opts.tick_hz),
             ..controller
         };
-        let again =
-            crate::fly_controller(&loaded, &vehicle, &path, &opts, Default::default()).unwrap();
+        let again = crate::fly_controller(&loaded, &vehicle, &path, &opts, Default::default()).unwrap();
         assert_eq!(again.metrics, f.metrics);
         // Measured when written: x, y MAE 9.0e-3 and 9.6e-3 m.
         assert_eq!(f.clipped_ticks, 0);

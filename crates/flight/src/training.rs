@@ -6,12 +6,12 @@
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use fracgrad::{
-    Adam, AdamConfig, AnyOptimizer, Divergence, DivergenceReason, FracConfig, FracGd, FracKind, Optimizer, Sgd,
-    SgdConfig, StepInfo,
+    Adam, AdamConfig, AnyOptimizer, Divergence, DivergenceReason, FracConfig, FracGd, FracKind, Optimizer,
+    Sgd, SgdConfig, StepInfo,
 };
 use pinn_core::{
-    Backoff, LbfgsConfig, Pinn, QuadLoss, RefineOutcome, Schedule, Sweep, TrainConfig, TrainOutcome, TrainStop,
-    log_grid, refine, stability_sweep, train,
+    Backoff, LbfgsConfig, Pinn, QuadLoss, RefineOutcome, Schedule, Sweep, TrainConfig, TrainOutcome,
+    TrainStop, log_grid, refine, stability_sweep, train,
 };
 use quad_dynamics::Vehicle;
 
@@ -269,9 +269,17 @@ pub struct Trained {
     pub first: TrainOutcome<f32>,
     /// The L-BFGS stage: `None` when none ran; an error when it could not start (the optimizer's
     /// weights are then the result).
-    pub refined: Option<Result<(Pinn<f64, QuadLoss>, RefineOutcome), pinn_core::PinnError>>,
+    pub refined: Option<Result<Refined, pinn_core::PinnError>>,
     /// The optimizer's epochs (where the L-BFGS stage's count begins).
     pub epochs: usize,
+}
+
+/// The L-BFGS stage of a [`Trained`]: the f64 network and what `pinn_core::refine` returned.
+pub struct Refined {
+    /// The network in f64.
+    pub pinn: Pinn<f64, QuadLoss>,
+    /// The stage's outcome (its `params` are the lowest-loss point evaluated).
+    pub outcome: RefineOutcome,
 }
 
 impl Trained {
@@ -281,7 +289,7 @@ impl Trained {
     }
 
     /// The refined stage, when it ran.
-    pub fn refined(&self) -> Option<&(Pinn<f64, QuadLoss>, RefineOutcome)> {
+    pub fn refined(&self) -> Option<&Refined> {
         self.refined.as_ref().and_then(|r| r.as_ref().ok())
     }
 
@@ -289,7 +297,9 @@ impl Trained {
     /// optimizer's epochs).
     pub fn best(&self) -> (f64, usize) {
         match self.refined() {
-            Some((_, r)) if r.loss < self.first.best.0 => (r.loss, self.epochs + r.best_evaluation),
+            Some(Refined { outcome: r, .. }) if r.loss < self.first.best.0 => {
+                (r.loss, self.epochs + r.best_evaluation)
+            }
             _ => self.first.best,
         }
     }
@@ -297,7 +307,9 @@ impl Trained {
     /// The trained network as a weights file (`pinn_core::weights`: f64 after an L-BFGS stage).
     pub fn weights_text(&self) -> String {
         match self.refined() {
-            Some((p, r)) => pinn_core::weights::to_text(p.mlp(), p.head(), &r.params),
+            Some(Refined { pinn, outcome }) => {
+                pinn_core::weights::to_text(pinn.mlp(), pinn.head(), &outcome.params)
+            }
             None => pinn_core::weights::to_text(self.pinn.mlp(), self.pinn.head(), &self.first.params),
         }
     }
@@ -322,7 +334,13 @@ impl<F: fracgrad::Real, O: Optimizer<F>> Optimizer<F> for Stoppable<'_, O> {
         self.inner.learning_rate()
     }
 
-    fn step(&self, lr: f64, params: &mut [F], grad: &[F], state: &mut Self::State) -> Result<StepInfo, Divergence> {
+    fn step(
+        &self,
+        lr: f64,
+        params: &mut [F],
+        grad: &[F],
+        state: &mut Self::State,
+    ) -> Result<StepInfo, Divergence> {
         if self.stop.load(Ordering::Relaxed) {
             return Err(Divergence { step: 0, reason: DivergenceReason::NonFiniteLoss(f64::NAN) });
         }
@@ -370,6 +388,6 @@ pub fn train_pinn(
             progress(e + n, loss)
         }
     });
-    trained.refined = Some(refined.map(|r| (pinn64, r)));
+    trained.refined = Some(refined.map(|outcome| Refined { pinn: pinn64, outcome }));
     Ok(trained)
 }

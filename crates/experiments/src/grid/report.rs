@@ -616,9 +616,9 @@ mod tests {
 
     #[test]
     fn a_plateau_is_counted_like_a_divergence_and_kept_out_of_the_means() {
-        use flight::Metrics;
-        use crate::grid::{Cell, Hyper, RunRecord, Unit};
         use crate::bench::{Outcome, RunRow};
+        use crate::grid::{Cell, Hyper, RunRecord, Unit};
+        use flight::Metrics;
         let cell = Cell {
             activation: "sigmoid".into(),
             depth: 6,

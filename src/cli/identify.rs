@@ -13,10 +13,10 @@ use sysid::{
     VehicleOptions, evaluate, fit_options_for, identify, table, to_vehicle,
 };
 
-use crate::{git_revision, read_or_default};
+use super::{git_revision, read_or_default};
 
 /// The literature Crazyflie 2.1 the identification starts from.
-pub const CRAZYFLIE_TOML: &str = include_str!("../configs/vehicles/crazyflie.toml");
+pub const CRAZYFLIE_TOML: &str = include_str!("../../configs/vehicles/crazyflie.toml");
 
 #[derive(Clone, Copy, clap::ValueEnum)]
 enum FormArg {
@@ -62,7 +62,7 @@ fn load(path: &Path, opts: &SignalOptions) -> Result<Signals> {
         .with_context(|| format!("flight log {}", path.display()))
 }
 
-pub fn identify_main(args: IdentifyArgs) -> Result<()> {
+pub fn main(args: IdentifyArgs) -> Result<()> {
     let (train_paths, test_paths): (Vec<PathBuf>, Vec<PathBuf>) = match &args.nanobench {
         Some(dir) => {
             let at = |names: &[&str]| names.iter().map(|n| dir.join(format!("{n}.csv"))).collect();

@@ -9,7 +9,7 @@ use experiments::robust::{ROBUST_TOML, RobustConfig, RobustOptions, Study, Study
 use experiments::store::write_bytes;
 use quad_dynamics::Vehicle;
 
-use crate::{git_revision, read_or_default};
+use super::{git_revision, read_or_default};
 
 #[derive(clap::Args)]
 pub struct RobustArgs {
@@ -39,7 +39,7 @@ pub struct RobustArgs {
     vehicle: Option<PathBuf>,
 }
 
-pub fn robust(args: RobustArgs) -> Result<()> {
+pub fn main(args: RobustArgs) -> Result<()> {
     let (text, name) = read_or_default(&args.config, ("configs/robust.toml", ROBUST_TOML))?;
     let mut cfg = RobustConfig::from_toml(&text).with_context(|| format!("study file {name}"))?;
     if let Some(s) = args.seeds {

@@ -1,0 +1,217 @@
+//! `quadpinn fly`: fly a controller file (or a PINN's weights around a cascade) along a
+//! trajectory under the options' conditions and print the paper's metrics.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use clap::ValueEnum;
+use experiments::replay::save_trajectory_csv;
+use quad_dynamics::{SimOptions, Vehicle};
+
+use super::{load_vehicle, read_or_default};
+
+#[derive(clap::Args)]
+pub struct FlyArgs {
+    /// Controller file (TOML); default: configs/controllers/pid-reference.toml (compiled in)
+    #[arg(long)]
+    controller: Option<PathBuf>,
+    /// Experiment config with the trajectory and rates; default: configs/star.toml (compiled in)
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Vehicle parameters (TOML); default: the paper's vehicle (compiled in)
+    #[arg(long)]
+    vehicle: Option<PathBuf>,
+    /// Extra command latency, s (conditions.mismatch.latency_s)
+    #[arg(long)]
+    latency_s: Option<f64>,
+    /// Factor on the motor time constant, 1.5: motors 1.5x slower (conditions.mismatch.motor_time_factor)
+    #[arg(long)]
+    motor_slowdown: Option<f64>,
+    /// Write the flown trajectory as CSV here
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Fly the PINN controller of this weights file (written by `quadpinn run` in weights/ or by
+    /// the grid): the --controller cascade (default: pid-tuned) closed around the network's plan
+    #[arg(long)]
+    pinn_weights: Option<PathBuf>,
+    /// Start from the config's [conditions] section instead of the ideal world (the options below
+    /// then change it)
+    #[arg(long)]
+    config_conditions: bool,
+    /// What the controller flies on: the true state or the EKF's estimate
+    #[arg(long, value_enum)]
+    estimator: Option<EstimatorArg>,
+    /// The sensors the EKF reads
+    #[arg(long, value_enum)]
+    sensors: Option<SensorsArg>,
+    /// Dryden turbulence of this severity (MIL-F-8785C: light, moderate, severe)
+    #[arg(long, value_enum)]
+    turbulence: Option<TurbulenceArg>,
+    /// Factor on the flown vehicle's mass (the controller keeps the nominal one)
+    #[arg(long)]
+    mass_factor: Option<f64>,
+    /// Factor on the flown vehicle's thrust coefficient
+    #[arg(long)]
+    thrust_factor: Option<f64>,
+    /// Seed of the sensor noise and turbulence
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum EstimatorArg {
+    Truth,
+    Ekf,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum SensorsArg {
+    Indoor,
+    Outdoor,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum TurbulenceArg {
+    Light,
+    Moderate,
+    Severe,
+}
+
+pub fn main(args: FlyArgs) -> Result<()> {
+    use flight::AXES;
+    use flight::config::{ExperimentConfig, STAR_TOML};
+    use flight::trajectory::Path;
+    let vehicle = load_vehicle(&args.vehicle)?;
+    let (cfg_text, cfg_name) = read_or_default(&args.config, ("configs/star.toml", STAR_TOML))?;
+    let cfg =
+        ExperimentConfig::from_toml(&cfg_text).with_context(|| format!("experiment config {cfg_name}"))?;
+    let path = Path::new(&cfg.trajectory).with_context(|| format!("experiment config {cfg_name}"))?;
+    // The PINN controller closes the tuned PID cascade around its plan, as `quadpinn run` does.
+    let default_controller = if args.pinn_weights.is_some() {
+        (
+            "configs/controllers/pid-tuned.toml",
+            flight::controllers::bundled_controller("pid-tuned").expect("bundled"),
+        )
+    } else {
+        ("configs/controllers/pid-reference.toml", control_pid::cascade::REFERENCE_PID_TOML)
+    };
+    let (ctl_text, ctl_name) = read_or_default(&args.controller, default_controller)?;
+    let opts = cfg.sim.options();
+    opts.validate().with_context(|| format!("experiment config {cfg_name}, [sim]"))?;
+    let controller = control_pid::AnyController::from_toml(&ctl_text, &vehicle, 1.0 / opts.tick_hz)
+        .with_context(|| format!("controller file {ctl_name}"))?;
+    let conditions = fly_conditions(&args, &cfg, &opts, &vehicle)
+        .with_context(|| format!("the flight's conditions (options and {cfg_name} [conditions])"))?;
+    let start = Instant::now();
+    let name = controller.name().to_string();
+    let flight = match &args.pinn_weights {
+        None => flight::fly_in(&controller, &vehicle, &path, &opts, &conditions, args.seed),
+        Some(file) => {
+            let Some(cascade) = controller.as_cascade().cloned() else {
+                bail!("controller file {ctl_name}: the PINN controller closes a cascade (a PID, FOPID or PID+FF file)");
+            };
+            let text =
+                std::fs::read_to_string(file).with_context(|| format!("reading {}", file.display()))?;
+            let controller = flight::pinn::PinnController::from_weights(
+                &text,
+                &vehicle,
+                &path,
+                opts.tick_hz,
+                cascade,
+            )
+            .with_context(|| format!("weights file {}", file.display()))?;
+            flight::fly_controller_in(
+                &controller,
+                &vehicle,
+                &path,
+                &opts,
+                &conditions,
+                args.seed,
+            )
+        }
+    }
+    .context("flight stopped")?;
+    let wall = start.elapsed().as_secs_f64();
+    println!("| axis | MAE | MSE | ISE | max |");
+    println!("| --- | --- | --- | --- | --- |");
+    for (name, a) in AXES.iter().zip(&flight.metrics.axes) {
+        println!("| {name} | {:.4e} | {:.4e} | {:.4e} | {:.4e} |", a.mae, a.mse, a.ise, a.max);
+    }
+    let u = &flight.metrics.rotors;
+    eprintln!(
+        "rotors: {:.1} J, largest speed {:.1} rad/s, {:.3} s saturated",
+        u.energy_j, u.max_speed_rad_s, u.saturated_s
+    );
+    if let Some(e) = &flight.estimation {
+        eprintln!(
+            "estimate (what the controller flew on) against the truth: position RMS {:.3e} m (max {:.3e}), attitude RMS {:.3e} rad",
+            e.position_rms_m, e.position_max_m, e.attitude_rms_rad
+        );
+    }
+    if let Some(c) = &flight.crash {
+        eprintln!(
+            "CRASHED ({:?}) at {:.3} s; the metrics above include the flight after it",
+            c.reason, c.t_s
+        );
+    }
+    eprintln!(
+        "{}{name}: {:.1} s flown in {:.3} s, {} of {} ticks with rotor clipping",
+        if args.pinn_weights.is_some() { "PINN controller around " } else { "" },
+        path.duration(),
+        wall,
+        flight.clipped_ticks,
+        flight.record.samples.len()
+    );
+    if let Some(out) = &args.out {
+        save_trajectory_csv(out, &flight.record)?;
+        eprintln!("wrote {}", out.display());
+    }
+    Ok(())
+}
+
+/// The conditions of `quadpinn fly`: the ideal world (or the config's `[conditions]`) changed by
+/// the options.
+fn fly_conditions(
+    args: &FlyArgs,
+    cfg: &flight::config::ExperimentConfig,
+    opts: &SimOptions,
+    vehicle: &Vehicle,
+) -> Result<flight::conditions::Conditions> {
+    use flight::conditions::{Conditions, ConditionsConfig, EstimatorKind, SensorProfile};
+    let mut c = if args.config_conditions { cfg.conditions.clone() } else { ConditionsConfig::default() };
+    if let Some(e) = args.estimator {
+        c.estimator = match e {
+            EstimatorArg::Truth => EstimatorKind::Truth,
+            EstimatorArg::Ekf => EstimatorKind::Ekf,
+        };
+    }
+    if let Some(s) = args.sensors {
+        c.sensors = match s {
+            SensorsArg::Indoor => SensorProfile::Indoor,
+            SensorsArg::Outdoor => SensorProfile::Outdoor,
+        };
+    }
+    if let Some(t) = args.turbulence {
+        use quad_dynamics::turbulence::Severity;
+        let severity = match t {
+            TurbulenceArg::Light => Severity::Light,
+            TurbulenceArg::Moderate => Severity::Moderate,
+            TurbulenceArg::Severe => Severity::Severe,
+        };
+        c.wind = flight::conditions::dryden_at(&c.wind, severity.wind_speed_6m_m_s());
+    }
+    if let Some(m) = args.mass_factor {
+        c.mismatch.mass_factor = m;
+    }
+    if let Some(f) = args.thrust_factor {
+        c.mismatch.thrust_coeff_factor = f;
+    }
+    if let Some(l) = args.latency_s {
+        c.mismatch.latency_s = l;
+    }
+    if let Some(f) = args.motor_slowdown {
+        c.mismatch.motor_time_factor = f;
+    }
+    Ok(Conditions::new(c, opts, vehicle)?)
+}
