@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Time to a star plan within 1 mm position MAE and 4.5 mrad roll/pitch MAE (#11), one core:
-# the project's recipes (crates/experiments/examples/time_to_accuracy.rs) beside the JAX
+# the project's recipes (crates/flight/examples/time_to_accuracy.rs) beside the JAX
 # reference ../shared/refs/pinn_star_jax.py with the spec's tuned options, in the same session.
 #
 #   ci/time-to-accuracy.sh [SEEDS]        # default seeds: 0 1 2 3 4; JAX_EPOCHS="10000 20000"
@@ -17,7 +17,7 @@ JAX_VENV=${JAX_VENV:-/tmp/jaxref}
 OUT=${OUT:-target/time-to-accuracy}
 mkdir -p "$OUT"
 
-cargo build --release --locked -p experiments --example time_to_accuracy
+cargo build --release --locked -p flight --example time_to_accuracy
 ex=target/release/examples/time_to_accuracy
 export RAYON_NUM_THREADS=1
 

@@ -21,7 +21,7 @@ Action (float32, 4, in [-1, 1]):
 
 Reward per step: ``1 - |e_p| - 0.1 |e_v| - 0.05 |omega| - 0.01 |a|^2``, and ``-10`` more on the
 step that crashes. ``terminated`` on a crash: below the ground (z < 0), roll or pitch beyond
-``max_tilt_deg`` (default 90, as experiments::flight::CrashLimits), a position error beyond
+``max_tilt_deg`` (default 90, as flight::CrashLimits), a position error beyond
 ``max_error_m`` (5 m), or a non-finite state. ``truncated`` when the episode's time is up
 (Hover: ``episode_s`` = 5 s; Track: the config's trajectory, 25.2 s for configs/star.toml).
 
