@@ -2,8 +2,9 @@
 # Do two revisions give the same results? Builds REV (default: the pinned revision below, the last
 # one before the experiments crate was split) in a git worktree of its own and the working tree as
 # it is, runs the same jobs with both and compares what they write:
-#   - the main job (`quadpinn run`, the embedded star.toml): metrics.csv and every trajectory CSV,
-#     byte for byte;
+#   - the main job (`quadpinn run`, the embedded star.toml): metrics.csv, every trajectory CSV and
+#     weights file byte for byte, metrics.json without its wall times and provenance (its rows
+#     carry the L-BFGS stage's iterations, evaluations and stop);
 #   - the robustness study (`quadpinn robust --seeds 2 --epochs 300`): every flight record, byte
 #     for byte (a study's records hold no wall times), and the report's CSV;
 #   - a small ablation grid (`cargo xtask ablate` on configs/ablation.toml at width 16, depths 6
@@ -74,8 +75,8 @@ jobs_of "$root/target/release" "$root" "$work/out-head"
 python3 - "$work/out-$short" "$work/out-head" <<'EOF'
 import json, pathlib, sys
 
-# Keys that hold wall times by design: compared without them.
-VOLATILE_KEYS = {"timing"}
+# Keys that hold wall times or the run's provenance by design: compared without them.
+VOLATILE_KEYS = {"timing", "wall_s", "git_revision", "started_unix_s"}
 
 def strip(v):
     if isinstance(v, dict):
@@ -91,7 +92,7 @@ def normal(p):
     return text
 
 a, b = map(pathlib.Path, sys.argv[1:])
-skip = {"summary.md", "config.toml", "metrics.json"}  # wall times, paths and git revisions
+skip = {"summary.md", "config.toml"}  # wall times, paths and git revisions
 files_of = lambda d: {p.relative_to(d) for p in d.rglob("*") if p.is_file() and p.name not in skip and not p.name.startswith("invocation-")}
 files = files_of  # robust/invocation-*.json: the provenance of each invocation
 fa, fb = files(a), files(b)
