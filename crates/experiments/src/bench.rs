@@ -98,8 +98,8 @@ fn ideal() -> String {
 /// What an L-BFGS stage did (`pinn_core::RefineOutcome` without the weights).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct LbfgsRecord {
-    /// Iterations (absent when the line search gave up: argmin returns no count then).
-    pub iterations: Option<usize>,
+    /// Iterations.
+    pub iterations: usize,
     /// Loss-and-gradient evaluations.
     pub evaluations: usize,
     /// Why it stopped.

@@ -31,6 +31,7 @@ pub mod dense;
 pub mod dual;
 pub mod error;
 pub mod fastmath;
+mod lbfgs;
 pub mod loss;
 pub mod mlp;
 pub mod refine;

@@ -213,6 +213,14 @@ impl Mlp {
 
     /// The forward pass: outputs and their two time derivatives at every point of `ws`.
     pub fn forward<F: Scalar>(&self, params: &[F], ws: &mut Workspace<F>) {
+        // The element-wise loops compiled for the best instruction set the CPU has (AVX2 on the
+        // development machine): the same operations in wider registers, the same bits (no
+        // contraction into fused multiply-adds: Rust never contracts).
+        pulp::Arch::new().dispatch(Pass::Forward { mlp: self, params, ws })
+    }
+
+    #[inline(always)]
+    fn forward_body<F: Scalar>(&self, params: &[F], ws: &mut Workspace<F>) {
         assert_eq!(params.len(), self.n_params, "parameter vector of the wrong length");
         let n = ws.n;
         let layers = self.sizes.len() - 1;
@@ -250,6 +258,12 @@ impl Mlp {
     /// the loss with respect to the outputs (`outputs x 3N`, the layout of
     /// [`Workspace::outputs`]); the gradient with respect to every parameter is written to `grad`.
     pub fn backward<F: Scalar>(&self, params: &[F], ws: &mut Workspace<F>, dy: &[F], grad: &mut [F]) {
+        // As in `forward`: the element-wise loops for the CPU's best instruction set.
+        pulp::Arch::new().dispatch(Pass::Backward { mlp: self, params, ws, dy, grad })
+    }
+
+    #[inline(always)]
+    fn backward_body<F: Scalar>(&self, params: &[F], ws: &mut Workspace<F>, dy: &[F], grad: &mut [F]) {
         assert_eq!(grad.len(), self.n_params, "gradient vector of the wrong length");
         let n = ws.n;
         let layers = self.sizes.len() - 1;
@@ -302,8 +316,29 @@ impl Mlp {
     }
 }
 
+/// A pass of the network as pulp runs it: `with_simd` is inlined into pulp's function compiled
+/// for the detected instruction set, and the pass into it, so that its loops are compiled for it
+/// too (a closure would be a function of its own, compiled for the baseline).
+enum Pass<'a, F> {
+    Forward { mlp: &'a Mlp, params: &'a [F], ws: &'a mut Workspace<F> },
+    Backward { mlp: &'a Mlp, params: &'a [F], ws: &'a mut Workspace<F>, dy: &'a [F], grad: &'a mut [F] },
+}
+
+impl<F: Scalar> pulp::WithSimd for Pass<'_, F> {
+    type Output = ();
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        match self {
+            Pass::Forward { mlp, params, ws } => mlp.forward_body(params, ws),
+            Pass::Backward { mlp, params, ws, dy, grad } => mlp.backward_body(params, ws, dy, grad),
+        }
+    }
+}
+
 /// The activation's three-stream rule over a layer, monomorphised per activation.
 #[allow(clippy::too_many_arguments)]
+#[inline(always)]
 fn activation_sweep<F: Scalar>(
     act: Activation,
     z0: &[F],

@@ -1,14 +1,15 @@
-//! Quasi-Newton refinement: L-BFGS with a More-Thuente line search (the argmin crate) on the
-//! full-batch loss of a [`Pinn`], in f64.
+//! Quasi-Newton refinement: L-BFGS with a More-Thuente line search on the full-batch loss of a
+//! [`Pinn`], in f64 (argmin 0.10's algorithm, evaluated to the same bits on buffers made once:
+//! `lbfgs`).
 //!
 //! The PINN literature's usual recipe is a first-order warm start (Adam) followed by L-BFGS: Adam
 //! finds the basin, L-BFGS, using curvature from the last `memory` gradient differences, then
 //! converges within it far faster than a first-order method at a decayed rate. Every iteration
 //! needs one or more loss-and-gradient evaluations (the line search's trial points). What is
 //! returned is the lowest-loss point evaluated, whatever happened after it: the line search may
-//! accept a step without the strong Wolfe conditions at its unusual exits, and it gives up (an
-//! error in argmin) at a trial point whose loss is not finite; both end the refinement with the
-//! best point so far and say why.
+//! accept a step without the strong Wolfe conditions at its unusual exits, and it gives up at a
+//! trial point whose loss is not finite; both end the refinement with the best point so far and
+//! say why.
 //!
 //! ```
 //! use pinn_core::{refine, Activation, Head, LbfgsConfig, Mlp, MlpConfig, Pinn, QuadLoss, QuadModel, QuadWeights, LossKind};
@@ -30,13 +31,8 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
-use std::cell::{Cell, RefCell};
-
-use argmin::core::{CostFunction, Error as ArgminError, Executor, Gradient, State, TerminationReason};
-use argmin::solver::linesearch::MoreThuenteLineSearch;
-use argmin::solver::quasinewton::LBFGS;
-
 use crate::PinnError;
+use crate::lbfgs::{Evaluate, Settings, Stop, minimize};
 use crate::loss::Residual;
 use crate::train::Pinn;
 
@@ -68,62 +64,58 @@ pub struct RefineOutcome {
     pub loss: f64,
     /// The evaluation that found them (0: the initial point).
     pub best_evaluation: usize,
-    /// Iterations run (`None` when the line search gave up: argmin then returns no state).
-    pub iterations: Option<usize>,
+    /// Iterations run.
+    pub iterations: usize,
     /// Loss-and-gradient evaluations (each costs about one epoch), the initial point's included.
     pub evaluations: usize,
-    /// Why it stopped, in argmin's words.
+    /// Why it stopped: `iteration limit`, or the solver's words (argmin's).
     pub stop: String,
 }
 
-/// The loss as argmin sees it: the gradient of the last evaluated point is kept, since the line
-/// search asks for the cost and then the gradient of the same point.
+/// The loss as the minimizer sees it: the gradient of the last evaluated point is kept, since
+/// the line search asks for the cost and then the gradient of the same point.
 struct Objective<'a, R, P> {
-    pinn: RefCell<&'a mut Pinn<f64, R>>,
-    last: RefCell<(Vec<f64>, Vec<f64>, f64)>,
+    pinn: &'a mut Pinn<f64, R>,
+    last: (Vec<f64>, Vec<f64>, f64),
     /// The lowest loss evaluated, its evaluation and parameters.
-    best: &'a RefCell<(f64, usize, Vec<f64>)>,
-    evaluations: &'a Cell<usize>,
-    progress: RefCell<P>,
+    best: (f64, usize, Vec<f64>),
+    evaluations: usize,
+    progress: P,
 }
 
 impl<R: Residual, P: FnMut(usize, f64, &[f64])> Objective<'_, R, P> {
-    fn evaluate(&self, params: &[f64]) -> Result<f64, ArgminError> {
-        let mut last = self.last.borrow_mut();
-        if last.0 != params {
-            let (p, g, l) = &mut *last;
+    fn evaluate(&mut self, params: &[f64]) -> f64 {
+        let (p, g, l) = &mut self.last;
+        if p.as_slice() != params {
             p.clear();
             p.extend_from_slice(params);
             g.resize(params.len(), 0.0);
-            *l = self.pinn.borrow_mut().loss_and_grad(params, g).total;
-            let k = self.evaluations.get();
-            let mut best = self.best.borrow_mut();
-            if *l < best.0 {
-                *best = (*l, k, p.clone());
+            *l = self.pinn.loss_and_grad(params, g).total;
+            let k = self.evaluations;
+            if *l < self.best.0 {
+                let best = &mut self.best;
+                best.0 = *l;
+                best.1 = k;
+                best.2.clear();
+                best.2.extend_from_slice(p);
             }
-            self.evaluations.set(k + 1);
-            (self.progress.borrow_mut())(k + 1, *l, p);
+            self.evaluations = k + 1;
+            (self.progress)(k + 1, *l, p);
         }
-        // A non-finite loss is reported as infinite: argmin's line search then gives up, and the
+        // A non-finite loss is reported as infinite: the line search then gives up, and the
         // refinement ends with the best point so far.
-        Ok(if last.2.is_finite() { last.2 } else { f64::INFINITY })
+        if l.is_finite() { *l } else { f64::INFINITY }
     }
 }
 
-impl<R: Residual, P: FnMut(usize, f64, &[f64])> CostFunction for Objective<'_, R, P> {
-    type Param = Vec<f64>;
-    type Output = f64;
-    fn cost(&self, p: &Vec<f64>) -> Result<f64, ArgminError> {
-        self.evaluate(p)
+impl<R: Residual, P: FnMut(usize, f64, &[f64])> Evaluate for Objective<'_, R, P> {
+    fn cost(&mut self, x: &[f64]) -> f64 {
+        self.evaluate(x)
     }
-}
 
-impl<R: Residual, P: FnMut(usize, f64, &[f64])> Gradient for Objective<'_, R, P> {
-    type Param = Vec<f64>;
-    type Gradient = Vec<f64>;
-    fn gradient(&self, p: &Vec<f64>) -> Result<Vec<f64>, ArgminError> {
-        self.evaluate(p)?;
-        Ok(self.last.borrow().1.clone())
+    fn gradient(&mut self, x: &[f64], g: &mut [f64]) {
+        self.evaluate(x);
+        g.copy_from_slice(&self.last.1);
     }
 }
 
@@ -131,8 +123,8 @@ impl<R: Residual, P: FnMut(usize, f64, &[f64])> Gradient for Objective<'_, R, P>
 /// after every loss-and-gradient evaluation (the initial point is evaluation 1; line-search trials
 /// included).
 ///
-/// Errors: an initial point whose loss is not finite, or settings argmin refuses. A line search
-/// that gives up is not an error: the best point so far is returned with the reason in `stop`.
+/// Errors: an initial point whose loss is not finite, or negative tolerances. A line search that
+/// gives up is not an error: the best point so far is returned with the reason in `stop`.
 pub fn refine<R: Residual>(
     pinn: &mut Pinn<f64, R>,
     init: Vec<f64>,
@@ -140,41 +132,35 @@ pub fn refine<R: Residual>(
     progress: impl FnMut(usize, f64, &[f64]),
 ) -> Result<RefineOutcome, PinnError> {
     let n = init.len();
-    let evaluations = Cell::new(0);
-    let best = RefCell::new((f64::INFINITY, 0, Vec::new()));
-    let objective = Objective {
-        pinn: RefCell::new(pinn),
-        last: RefCell::new((Vec::with_capacity(n), vec![0.0; n], f64::NAN)),
-        best: &best,
-        evaluations: &evaluations,
-        progress: RefCell::new(progress),
+    if !(cfg.tol_grad >= 0.0 && cfg.tol_cost >= 0.0) {
+        return Err(PinnError::Refine(format!(
+            "the tolerances must be >= 0 (gradient {}, cost {})",
+            cfg.tol_grad, cfg.tol_cost
+        )));
+    }
+    let mut objective = Objective {
+        pinn,
+        last: (Vec::with_capacity(n), vec![0.0; n], f64::NAN),
+        best: (f64::INFINITY, 0, Vec::with_capacity(n)),
+        evaluations: 0,
+        progress,
     };
-    let l0 = objective.evaluate(&init).map_err(|e| PinnError::Refine(e.to_string()))?;
+    let l0 = objective.evaluate(&init);
     if !l0.is_finite() {
         return Err(PinnError::Refine(format!("the initial loss is {l0}")));
     }
-    let fail = |e: ArgminError| PinnError::Refine(e.to_string());
-    let solver = LBFGS::new(MoreThuenteLineSearch::new(), cfg.memory.max(1))
-        .with_tolerance_grad(cfg.tol_grad)
-        .map_err(fail)?
-        .with_tolerance_cost(cfg.tol_cost)
-        .map_err(fail)?;
-    let run = Executor::new(objective, solver)
-        .configure(|s| s.param(init).max_iters(cfg.iterations as u64))
-        .timer(false)
-        .run();
-    let (iterations, stop) = match run {
-        Ok(result) => {
-            let state = result.state();
-            let stop = match state.get_termination_reason() {
-                Some(TerminationReason::MaxItersReached) => "iteration limit".to_string(),
-                Some(r) => r.text().to_string(),
-                None => "running".to_string(),
-            };
-            (Some(state.get_iter() as usize), stop)
-        }
-        Err(e) => (None, format!("the line search gave up: {e}")),
+    let settings = Settings {
+        iterations: cfg.iterations,
+        memory: cfg.memory,
+        tol_grad: cfg.tol_grad,
+        tol_cost: cfg.tol_cost,
     };
-    let (loss, best_evaluation, params) = best.into_inner();
-    Ok(RefineOutcome { params, loss, best_evaluation, iterations, evaluations: evaluations.get(), stop })
+    let mut x = init;
+    let (iterations, stop) = minimize(&mut objective, &mut x, &settings);
+    let stop = match stop {
+        Stop::MaxIters => "iteration limit".to_string(),
+        other => other.text().to_string(),
+    };
+    let (loss, best_evaluation, params) = objective.best;
+    Ok(RefineOutcome { params, loss, best_evaluation, iterations, evaluations: objective.evaluations, stop })
 }

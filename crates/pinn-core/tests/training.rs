@@ -267,7 +267,7 @@ fn lbfgs_after_adam_goes_far_below_more_adam_and_returns_its_best_point() {
     let mut losses = Vec::new();
     let cfg = LbfgsConfig { iterations: 200, ..LbfgsConfig::default() };
     let out = refine(&mut pinn, start.params.clone(), &cfg, |_, l, _| losses.push(l)).unwrap();
-    let iterations = out.iterations.expect("argmin's state");
+    let iterations = out.iterations;
     assert!(iterations <= 200 && out.evaluations > iterations, "{out:?}");
     // The returned point is the lowest-loss one evaluated, and its loss is what it says.
     assert_eq!(losses[out.best_evaluation], out.loss);
