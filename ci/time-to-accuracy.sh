@@ -54,7 +54,7 @@ hit = "%.3f s" % r["reached_s"] if r["reached_s"] is not None else "not reached"
 print("| quadpinn | %d | %d | %s | | %.3f mm, %.2f mrad |" % (r["pass"], r["seed"], hit, r["pos_mae_mm"], r["att_mae_mrad"]))'
     taskset -c 0 "$JAX_VENV/bin/python" "$REFS/pinn_star_jax.py" --core 0 --seed "$s" --depth 3 --width 64 \
       --n 128 --epochs 1500 --lbfgs 6000 --memory 10 --check 50 --no_stop "${TUNED[@]}" \
-      --json "$OUT/jax-raw.jsonl" | grep '^{' | sed "s/^{/{\"pass\":$pass,/" | tee -a "$OUT/jax.jsonl" | python3 -c '
+      --json "$OUT/jax-raw.jsonl" | grep '^{' | sed "s/^{/{\"pass\":$pass,\"seed\":$s,/" | tee -a "$OUT/jax.jsonl" | python3 -c '
 import json, sys
 r = json.loads(sys.stdin.read())
 reached = r.get("reached")

@@ -76,7 +76,7 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 
 /// Minimizes from `x`: returns the iterations run and why it stopped; `x` is left at the last
 /// accepted point.
-pub(crate) fn minimize(eval: &mut impl Evaluate, x: &mut [f64], cfg: &Settings) -> (usize, Stop) {
+pub(crate) fn minimize(eval: &mut impl Evaluate, x: &mut Vec<f64>, cfg: &Settings) -> (usize, Stop) {
     let n = x.len();
     let m = cfg.memory.max(1);
     let mut g = vec![0.0; n];
@@ -140,8 +140,12 @@ pub(crate) fn minimize(eval: &mut impl Evaluate, x: &mut [f64], cfg: &Settings) 
             // argmin's executor counts the iteration whose line search gave up.
             Err(e) => return (iter + 1, Stop::Exit(format!("Line search terminated with: '{e}'"))),
         };
-        // LBFGS asks the gradient of the accepted point once more (the evaluator's last point).
-        eval.gradient(&xt, &mut gt);
+        // argmin's LBFGS asks the gradient of the accepted point once more: the point the line
+        // search evaluated last, whose gradient `gt` holds, unless the point has a NaN, which
+        // argmin's evaluator (comparing the point with its last) would evaluate again.
+        if xt.iter().any(|v| v.is_nan()) {
+            eval.gradient(&xt, &mut gt);
+        }
         if iter >= m {
             head = (head + 1) % m;
             len -= 1;
@@ -152,8 +156,8 @@ pub(crate) fn minimize(eval: &mut impl Evaluate, x: &mut [f64], cfg: &Settings) 
         ys[k] = dot(&y[k], &s[k]);
         yy[k] = dot(&y[k], &y[k]);
         len += 1;
-        x.copy_from_slice(&xt);
-        g.copy_from_slice(&gt);
+        std::mem::swap(x, &mut xt);
+        std::mem::swap(&mut g, &mut gt);
         prev_cost = cost;
         cost = ft;
         iter += 1;
