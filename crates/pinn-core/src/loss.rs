@@ -261,6 +261,7 @@ impl QuadLoss {
     }
 
     /// The six residuals and the rotor penalty at one point, as duals over the 19 inputs.
+    #[inline(always)]
     fn point(&self, v: &[f64; NV]) -> ([Dual<NV>; 6], Dual<NV>) {
         let x = |i: usize| Dual::<NV>::var(v[i], i);
         let m = &self.model;
@@ -341,6 +342,31 @@ impl Residual for QuadLoss {
     }
 
     fn evaluate(&self, q: &Streams<'_>, dq: &mut [f64]) -> LossTerms {
+        // Compiled for the CPU's best instruction set, as the network's loops (`mlp::Pass`): the
+        // dual numbers' arrays in wide registers, the same operations.
+        pulp::Arch::new().dispatch(Evaluation { loss: self, q, dq })
+    }
+}
+
+/// [`QuadLoss`]'s evaluation as pulp runs it.
+struct Evaluation<'a, 'q> {
+    loss: &'a QuadLoss,
+    q: &'a Streams<'q>,
+    dq: &'a mut [f64],
+}
+
+impl pulp::WithSimd for Evaluation<'_, '_> {
+    type Output = LossTerms;
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) -> LossTerms {
+        self.loss.evaluate_body(self.q, self.dq)
+    }
+}
+
+impl QuadLoss {
+    #[inline(always)]
+    fn evaluate_body(&self, q: &Streams<'_>, dq: &mut [f64]) -> LossTerms {
         let (c, n) = (q.channels, q.n);
         let w = &self.weights;
         let (mut phys, mut track, mut yaw, mut rotor) = (0.0, 0.0, 0.0, 0.0);
