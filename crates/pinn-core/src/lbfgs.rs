@@ -1,9 +1,10 @@
 //! L-BFGS with the More-Thuente line search, on buffers made once: no allocation per iteration.
 //!
 //! The algorithm is that of argmin 0.10's `LBFGS` with its `MoreThuenteLineSearch` (which this
-//! crate called before), step for step and operation for operation: the same points are
-//! evaluated, in the same order, to the same bits (crates/pinn-core/tests/lbfgs.rs runs both side
-//! by side). argmin's version allocates several parameter-sized vectors per iteration (its
+//! crate called before), step for step and operation for operation but for its dot products,
+//! which are summed in eight lanes here (in index order in argmin). With `in_order` set, the
+//! same points are evaluated, in the same order, to the same bits as argmin
+//! (crates/pinn-core/tests/lbfgs.rs runs both side by side). argmin's version allocates several parameter-sized vectors per iteration (its
 //! vector operations return new vectors, each line search is a fresh executor with its own state)
 //! and the allocator's page faults and copies took about a third of a refinement of the 3 x 64
 //! network; here the two-loop recursion writes into fixed buffers.
@@ -66,17 +67,61 @@ pub(crate) struct Settings {
     pub tol_grad: f64,
     /// Stop when `|f_prev - f| < tol_cost`.
     pub tol_cost: f64,
+    /// Dot products in index order, as argmin sums them: then every evaluated point is argmin's
+    /// to the bit (slower; for the comparison with argmin).
+    pub in_order: bool,
 }
 
-/// `sum a_i b_i` in index order (argmin-math's `dot` of two `Vec<f64>`: the bits depend on it).
+/// `sum a_i b_i`: in eight lanes (lane `k` sums the products of indices `8 j + k`, the lanes
+/// added pairwise in a fixed order, then the tail), or in index order as argmin-math sums it
+/// (`in_order`). A sum in index order is one chain of dependent additions, four cycles each: the
+/// two-loop recursion's 2m of them were a quarter of a refinement's time; the lanes run at the
+/// vector units' throughput. Either way the result depends on nothing but `a` and `b`.
 #[inline]
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(a, b)| a * b).sum()
+fn dot(a: &[f64], b: &[f64], in_order: bool) -> f64 {
+    if in_order {
+        return a.iter().zip(b).map(|(a, b)| a * b).sum();
+    }
+    let mut acc = [0.0f64; 8];
+    let (ca, ra) = a.as_chunks::<8>();
+    let (cb, rb) = b.as_chunks::<8>();
+    for (x, y) in ca.iter().zip(cb) {
+        for k in 0..8 {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    let mut s = ((acc[0] + acc[4]) + (acc[2] + acc[6])) + ((acc[1] + acc[5]) + (acc[3] + acc[7]));
+    for (x, y) in ra.iter().zip(rb) {
+        s += x * y;
+    }
+    s
 }
 
 /// Minimizes from `x`: returns the iterations run and why it stopped; `x` is left at the last
-/// accepted point.
+/// accepted point. Its vector loops run compiled for the CPU's best instruction set (pulp's
+/// dispatch, as the network's element-wise loops).
 pub(crate) fn minimize(eval: &mut impl Evaluate, x: &mut Vec<f64>, cfg: &Settings) -> (usize, Stop) {
+    pulp::Arch::new().dispatch(Minimize { eval, x, cfg })
+}
+
+/// [`minimize`] as pulp runs it (see `mlp::Pass`).
+struct Minimize<'a, E> {
+    eval: &'a mut E,
+    x: &'a mut Vec<f64>,
+    cfg: &'a Settings,
+}
+
+impl<E: Evaluate> pulp::WithSimd for Minimize<'_, E> {
+    type Output = (usize, Stop);
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) -> (usize, Stop) {
+        minimize_body(self.eval, self.x, self.cfg)
+    }
+}
+
+#[inline(always)]
+fn minimize_body(eval: &mut impl Evaluate, x: &mut Vec<f64>, cfg: &Settings) -> (usize, Stop) {
     let n = x.len();
     let m = cfg.memory.max(1);
     let mut g = vec![0.0; n];
@@ -121,7 +166,7 @@ pub(crate) fn minimize(eval: &mut impl Evaluate, x: &mut Vec<f64>, cfg: &Setting
             let slot = (head + k) % m;
             let (sk, yk) = (&s[slot], &y[slot]);
             let rho_t = 1.0 / ys[slot];
-            let alpha_t = dot(sk, &q) * rho_t;
+            let alpha_t = dot(sk, &q, cfg.in_order) * rho_t;
             q.iter_mut().zip(yk).for_each(|(q, y)| *q -= y * alpha_t);
             rho[k] = rho_t;
             alpha[k] = alpha_t;
@@ -129,13 +174,13 @@ pub(crate) fn minimize(eval: &mut impl Evaluate, x: &mut Vec<f64>, cfg: &Setting
         d.iter_mut().zip(&q).for_each(|(r, q)| *r = q * gamma);
         for k in 0..len {
             let (sk, yk) = (&s[(head + k) % m], &y[(head + k) % m]);
-            let beta = dot(yk, &d) * rho[k];
+            let beta = dot(yk, &d, cfg.in_order) * rho[k];
             let c = alpha[k] - beta;
             d.iter_mut().zip(sk).for_each(|(r, s)| *r += s * c);
         }
         d.iter_mut().for_each(|r| *r *= -1.0);
         // The line search from (x, cost, g) along d: on success the trial point (xt, ft, gt).
-        let ft = match line_search(eval, x, cost, &g, &d, &mut xt, &mut gt) {
+        let ft = match line_search(eval, x, cost, &g, &d, &mut xt, &mut gt, cfg.in_order) {
             Ok(ft) => ft,
             // argmin's executor counts the iteration whose line search gave up.
             Err(e) => return (iter + 1, Stop::Exit(format!("Line search terminated with: '{e}'"))),
@@ -153,8 +198,8 @@ pub(crate) fn minimize(eval: &mut impl Evaluate, x: &mut Vec<f64>, cfg: &Setting
         let k = (head + len) % m; // the slot after the newest
         s[k].iter_mut().zip(xt.iter().zip(x.iter())).for_each(|(s, (a, b))| *s = a - b);
         y[k].iter_mut().zip(gt.iter().zip(&g)).for_each(|(y, (a, b))| *y = a - b);
-        ys[k] = dot(&y[k], &s[k]);
-        yy[k] = dot(&y[k], &y[k]);
+        ys[k] = dot(&y[k], &s[k], cfg.in_order);
+        yy[k] = dot(&y[k], &y[k], cfg.in_order);
         len += 1;
         std::mem::swap(x, &mut xt);
         std::mem::swap(&mut g, &mut gt);
@@ -182,6 +227,7 @@ fn violated(text: &str) -> String {
 /// initial step 1: the accepted point in `xt`, `gt`, its loss returned, or the reason it gave up.
 /// The conditions are written as argmin (and MINPACK) write them.
 #[allow(clippy::too_many_arguments, clippy::nonminimal_bool)]
+#[inline(always)]
 fn line_search(
     eval: &mut impl Evaluate,
     x: &[f64],
@@ -190,11 +236,12 @@ fn line_search(
     d: &[f64],
     xt: &mut [f64],
     gt: &mut [f64],
+    in_order: bool,
 ) -> Result<f64, String> {
     let (ftol, gtol, xtrapf, xtol) = (1e-4, 0.9, 4.0, 1e-10);
     let (stpmin, stpmax) = (f64::EPSILON.sqrt(), f64::INFINITY);
     let finit = if finit.is_infinite() { eval.cost(x) } else { finit };
-    let dginit = dot(g, d);
+    let dginit = dot(g, d, in_order);
     if dginit >= 0.0 {
         return Err(violated("`MoreThuenteLineSearch`: Search direction must be a descent direction."));
     }
@@ -225,7 +272,7 @@ fn line_search(
         xt.iter_mut().zip(x.iter().zip(d)).for_each(|(t, (x, d))| *t = x + d * stp.x);
         let f = eval.cost(xt);
         eval.gradient(xt, gt);
-        let dg = dot(d, gt);
+        let dg = dot(d, gt, in_order);
         let ftest1 = finit + stp.x * dgtest;
         if (brackt && (stp.x <= stmin || stp.x >= stmax)) || infoc == 0 {
             info = 6;

@@ -47,11 +47,14 @@ pub struct LbfgsConfig {
     pub tol_grad: f64,
     /// Stop when an iteration lowers the loss by less than this (absolute).
     pub tol_cost: f64,
+    /// Sum the dot products in index order, as argmin 0.10 does, instead of in eight lanes: every
+    /// evaluated point is then argmin's to the bit (about 15 % slower on the 3 x 64 network).
+    pub argmin_dots: bool,
 }
 
 impl Default for LbfgsConfig {
     fn default() -> Self {
-        Self { iterations: 1000, memory: 10, tol_grad: 1e-10, tol_cost: 0.0 }
+        Self { iterations: 1000, memory: 10, tol_grad: 1e-10, tol_cost: 0.0, argmin_dots: false }
     }
 }
 
@@ -154,6 +157,7 @@ pub fn refine<R: Residual>(
         memory: cfg.memory,
         tol_grad: cfg.tol_grad,
         tol_cost: cfg.tol_cost,
+        in_order: cfg.argmin_dots,
     };
     let mut x = init;
     let (iterations, stop) = minimize(&mut objective, &mut x, &settings);

@@ -1,6 +1,7 @@
-//! The L-BFGS of src/lbfgs.rs against argmin 0.10's, which it reproduces: the same points
-//! evaluated in the same order, to the same bits, on the quadcopter loss and on a loss that turns
-//! non-finite in the middle of a line search (the line search then gives up the same way).
+//! The L-BFGS of src/lbfgs.rs against argmin 0.10's, which it reproduces with `argmin_dots`: the
+//! same points evaluated in the same order, to the same bits, on the quadcopter loss and on a
+//! loss that turns non-finite in the middle of a line search (the line search then gives up the
+//! same way). With its own dot products (in lanes) it ends where argmin does, within rounding.
 
 use std::cell::{Cell, RefCell};
 
@@ -174,6 +175,7 @@ fn quad(hidden: Vec<usize>, activation: Activation, n: usize, nan_from: usize) -
 fn same(make: impl Fn() -> Pinn<f64, Quad>, init: &[f64], cfg: &LbfgsConfig) -> (usize, String) {
     let (mut a, mut b) = (make(), make());
     let (mut la, mut lb) = (Vec::new(), Vec::new());
+    let cfg = &LbfgsConfig { argmin_dots: true, ..*cfg };
     let new = refine(&mut a, init.to_vec(), cfg, |k, l, p| {
         la.push((k, l.to_bits(), p.iter().map(|v| v.to_bits()).sum::<u64>()))
     });
@@ -236,4 +238,18 @@ fn a_loss_that_turns_non_finite_ends_both_the_same_way() {
         let (evals, stop) = same(make, &init, &LbfgsConfig { iterations: 50, ..LbfgsConfig::default() });
         assert!(stop.starts_with("Line search terminated with:"), "{stop} after {evals} evaluations");
     }
+}
+
+#[test]
+fn with_its_own_dot_products_it_ends_where_argmin_does() {
+    let make = || quad(vec![16, 16], Activation::Tanh, 24, usize::MAX);
+    let init = make().mlp().init::<f64>(7);
+    let cfg = LbfgsConfig { iterations: 30, ..LbfgsConfig::default() };
+    let lanes = refine(&mut make(), init.clone(), &cfg, |_, _, _| {}).unwrap();
+    let exact = refine(&mut make(), init, &LbfgsConfig { argmin_dots: true, ..cfg }, |_, _, _| {}).unwrap();
+    // The sums round differently, so the iterates drift apart, slowly: after 30 iterations the
+    // losses agree to about 1e-11 here (not to the bit: the lanes are in use).
+    let gap = (lanes.loss - exact.loss).abs();
+    assert!(gap > 0.0 && gap <= 1e-6 * exact.loss, "{} against {}", lanes.loss, exact.loss);
+    assert_eq!(lanes.iterations, exact.iterations);
 }
