@@ -41,7 +41,7 @@ fi
 TUNED=(--fourier 8 --s_pos 2 --z_off 1.5 --s_ang 0.2 --s_u 0.1 --s_tau 0.02 --w_trk 100 --w_yaw 100
   --w_ic 100 --hard_ic exp --lr_end 0.1 --keep_best)
 
-echo "| side | pass | seed | time to target | L-BFGS evaluations to it | plan at the end |"
+echo "| side | pass | seed | time to target | L-BFGS steps to it (evaluations here, iterations in JAX) | plan at the end |"
 echo "| --- | --- | --- | --- | --- | --- |"
 for pass in $(seq "$PASSES"); do
   for s in $SEEDS; do
@@ -51,7 +51,9 @@ for pass in $(seq "$PASSES"); do
 import json, sys
 r = json.loads(sys.stdin.read())
 hit = "%.3f s" % r["reached_s"] if r["reached_s"] is not None else "not reached"
-print("| quadpinn | %d | %d | %s | | %.3f mm, %.2f mrad |" % (r["pass"], r["seed"], hit, r["pos_mae_mm"], r["att_mae_mrad"]))'
+at = r["reached_at"] or {}
+k = at["k"] if at.get("stage") == "lbfgs" else ""
+print("| quadpinn | %d | %d | %s | %s | %.3f mm, %.2f mrad |" % (r["pass"], r["seed"], hit, k, r["pos_mae_mm"], r["att_mae_mrad"]))'
     taskset -c 0 "$JAX_VENV/bin/python" "$REFS/pinn_star_jax.py" --core 0 --seed "$s" --depth 3 --width 64 \
       --n 128 --epochs 1500 --lbfgs 6000 --memory 10 --check 50 --no_stop "${TUNED[@]}" \
       --json "$OUT/jax-raw.jsonl" | grep '^{' | sed "s/^{/{\"pass\":$pass,\"seed\":$s,/" | tee -a "$OUT/jax.jsonl" | python3 -c '

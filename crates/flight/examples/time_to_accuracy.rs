@@ -6,7 +6,7 @@
 //!
 //! Run (one core; `key=value` arguments, defaults shown):
 //!
-//!     RAYON_NUM_THREADS=1 cargo run --release -p experiments --example time_to_accuracy -- \
+//!     RAYON_NUM_THREADS=1 cargo run --release -p flight --example time_to_accuracy -- \
 //!         depth=6 width=128 points=256 adam=10000 lr=1e-3 lbfgs=0 memory=10 check=250 seed=0 \
 //!         pos_mm=1 att_mrad=4.5 stop=1
 //!
@@ -138,7 +138,7 @@ fn main() {
             reached = Some((clock.seconds(), "lbfgs", out.evaluations, e));
         }
         eprintln!(
-            "L-BFGS: {:?} iterations, {} evaluations, loss {:.4e}, {}",
+            "L-BFGS: {} iterations, {} evaluations, loss {:.4e}, {}",
             out.iterations, out.evaluations, out.loss, out.stop
         );
         last = Some(e);
@@ -155,8 +155,9 @@ fn main() {
         last.attitude_mae * 1e3
     );
     println!(
-        "{{\"recipe\":\"{recipe}\",\"seed\":{seed},\"reached_s\":{},\"total_s\":{total:.3},\"adam_s\":{adam_s:.3},\"lbfgs_evals\":{lbfgs_evals},\"pos_mae_mm\":{:.4},\"att_mae_mrad\":{:.3}}}",
+        "{{\"recipe\":\"{recipe}\",\"seed\":{seed},\"reached_s\":{},\"reached_at\":{},\"total_s\":{total:.3},\"adam_s\":{adam_s:.3},\"lbfgs_evals\":{lbfgs_evals},\"pos_mae_mm\":{:.4},\"att_mae_mrad\":{:.3}}}",
         reached.map_or("null".to_string(), |r| format!("{:.3}", r.0)),
+        reached.map_or("null".to_string(), |r| format!("{{\"stage\":\"{}\",\"k\":{}}}", r.1, r.2)),
         last.position_mae * 1e3,
         last.attitude_mae * 1e3
     );
