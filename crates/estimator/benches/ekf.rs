@@ -1,4 +1,5 @@
-//! EKF speed: one predict (IMU mechanisation and covariance propagation), one motion-capture
+//! EKF speed: one predict (IMU mechanisation and covariance propagation) with the IMU's deltas
+//! and one with a held sample (`predict_held`, a sample without deltas), one motion-capture
 //! update (6-dimensional) and one GNSS update (6-dimensional), each from a settled filter (a
 //! fresh clone per call), and `tick_pair`: two 200 Hz ticks of the indoor loop on a running
 //! filter (two predicts, one motion-capture update, `state_vector` after each), without clones.
@@ -8,11 +9,21 @@
 use criterion::{Criterion, criterion_group, criterion_main};
 use estimator::{Ekf, EkfConfig, Estimator, InitialBelief};
 use nalgebra::{UnitQuaternion, Vector3};
-use quad_dynamics::sensors::{GnssFix, ImuSample, Measurement, PoseFix};
+use quad_dynamics::sensors::{GnssFix, ImuDelta, ImuSample, Measurement, PoseFix};
 use std::hint::black_box;
 
+/// A 200 Hz sample with the deltas of a constant body rate and specific force over its interval
+/// (to first order: what the filter integrates is the same work whatever the numbers).
 fn imu(t: f64) -> ImuSample {
-    ImuSample { t, specific_force: Vector3::new(0.3, -0.2, 9.9), angular_rate: Vector3::new(0.1, -0.05, 0.3) }
+    let (specific_force, angular_rate, dt) =
+        (Vector3::new(0.3, -0.2, 9.9), Vector3::new(0.1, -0.05, 0.3), 0.005);
+    let delta = Some(ImuDelta { dt, angle: angular_rate * dt, velocity: specific_force * dt });
+    ImuSample { t, specific_force, angular_rate, delta }
+}
+
+/// The same sample without deltas: the filter holds it over the next interval.
+fn imu_held(t: f64) -> ImuSample {
+    ImuSample { delta: None, ..imu(t) }
 }
 
 fn ekf(c: &mut Criterion) {
@@ -44,6 +55,13 @@ fn ekf(c: &mut Criterion) {
         b.iter_batched_ref(
             || st.clone(),
             |s| ekf.predict(s, black_box(&imu(t0 + 0.005))),
+            criterion::BatchSize::SmallInput,
+        )
+    });
+    g.bench_function("predict_held", |b| {
+        b.iter_batched_ref(
+            || st.clone(),
+            |s| ekf.predict(s, black_box(&imu_held(t0 + 0.005))),
             criterion::BatchSize::SmallInput,
         )
     });

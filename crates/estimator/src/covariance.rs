@@ -68,38 +68,43 @@ fn put(p: &mut ErrorMatrix, i: usize, j: usize, m: &Matrix3<f64>) {
 /// `F P F^T + Q`, symmetrised (the diagonal blocks averaged with their transposes, the lower
 /// block triangle a mirror of the upper one).
 ///
-/// With `M_k = F_vθ P_θk + F_v,ba P_ak` the rows of `X = F P` are `X_pk = P_pk + dt P_vk +
-/// dt/2 M_k`, `X_vk = P_vk + M_k`, `X_θk = F_θθ P_θk + F_θ,bg P_gk`, `X_ak = P_ak`,
-/// `X_gk = P_gk`; the columns of `X F^T` likewise with `N_i = X_iθ F_vθ^T + X_i,ba F_v,ba^T`.
-/// 26 products of 3 x 3 matrices instead of two 15 x 15 ones.
+/// With the blocks of `F` ([`StepJacobian`]) the rows of `X = F P` are
+/// `X_pk = P_pk + dt P_vk + F_pθ P_θk + F_p,ba P_ak`, `X_vk = P_vk + F_vθ P_θk + F_v,ba P_ak`,
+/// `X_θk = F_θθ P_θk + F_θ,bg P_gk`, `X_ak = P_ak`, `X_gk = P_gk`, and the columns of `X F^T`
+/// likewise: about 40 products of 3 x 3 matrices instead of two 15 x 15 ones.
 pub fn propagate(p: &ErrorMatrix, f: &StepJacobian, q: &ProcessNoise) -> ErrorMatrix {
     let dt = f.dt;
-    let half = 0.5 * dt;
-    let jr_dt = f.jr * dt;
-    let exp_t = f.exp_phi.transpose();
+    // The non-trivial blocks of F.
+    let f_pt = -f.r_mdvx * dt;
+    let f_pa = -f.r_m * (dt * dt);
+    let f_vt = -f.r_dvx;
+    let f_va = -f.r * dt;
+    let f_tt = f.exp_phi.transpose();
+    let f_tg = -f.jr * dt;
     // X = F P: block rows p and v in full, row θ in the columns θ, b_a, b_g (the rest of X is
     // not needed for the upper block triangle of X F^T).
-    let m: [Matrix3<f64>; 5] = std::array::from_fn(|k| (f.r_fx * get(p, T, k) + f.r * get(p, A, k)) * (-dt));
-    let x_p = std::array::from_fn(|k| get(p, P, k) + get(p, V, k) * dt + m[k] * half);
-    let x_v = std::array::from_fn(|k| get(p, V, k) + m[k]);
+    let x_p: [Matrix3<f64>; 5] =
+        std::array::from_fn(|k| get(p, P, k) + get(p, V, k) * dt + f_pt * get(p, T, k) + f_pa * get(p, A, k));
+    let x_v: [Matrix3<f64>; 5] =
+        std::array::from_fn(|k| get(p, V, k) + f_vt * get(p, T, k) + f_va * get(p, A, k));
     let x: [[Matrix3<f64>; 5]; 2] = [x_p, x_v];
-    let x_t = |k| exp_t * get(p, T, k) - jr_dt * get(p, G, k);
+    let x_t = |k| f_tt * get(p, T, k) + f_tg * get(p, G, k);
     let x_t = [x_t(T), x_t(A), x_t(G)];
 
     // X F^T, upper block triangle.
     let mut out = ErrorMatrix::zeros();
-    let (r_fx_t, r_t, jr_dt_t) = (f.r_fx.transpose(), f.r.transpose(), jr_dt.transpose());
+    let (f_pt_t, f_pa_t, f_vt_t, f_va_t, f_tt_t, f_tg_t) =
+        (f_pt.transpose(), f_pa.transpose(), f_vt.transpose(), f_va.transpose(), f.exp_phi, f_tg.transpose());
     for (i, xi) in x.iter().enumerate() {
-        let n = (xi[T] * r_fx_t + xi[A] * r_t) * (-dt);
         if i == P {
-            put(&mut out, P, P, &(xi[P] + xi[V] * dt + n * half));
+            put(&mut out, P, P, &(xi[P] + xi[V] * dt + xi[T] * f_pt_t + xi[A] * f_pa_t));
         }
-        put(&mut out, i, V, &(xi[V] + n));
-        put(&mut out, i, T, &(xi[T] * f.exp_phi - xi[G] * jr_dt_t));
+        put(&mut out, i, V, &(xi[V] + xi[T] * f_vt_t + xi[A] * f_va_t));
+        put(&mut out, i, T, &(xi[T] * f_tt_t + xi[G] * f_tg_t));
         put(&mut out, i, A, &xi[A]);
         put(&mut out, i, G, &xi[G]);
     }
-    put(&mut out, T, T, &(x_t[0] * f.exp_phi - x_t[2] * jr_dt_t));
+    put(&mut out, T, T, &(x_t[0] * f_tt_t + x_t[2] * f_tg_t));
     put(&mut out, T, A, &x_t[1]);
     put(&mut out, T, G, &x_t[2]);
     put(&mut out, A, A, &get(p, A, A));

@@ -6,7 +6,7 @@
 
 use nalgebra::{Matrix3, SMatrix, SVector, UnitQuaternion, Vector3};
 use quad_dynamics::StateVector;
-use quad_dynamics::sensors::{BaroFix, GnssFix, ImuSample, MagFix, Measurement, PoseFix};
+use quad_dynamics::sensors::{BaroFix, GnssFix, ImuDelta, ImuSample, MagFix, Measurement, PoseFix};
 
 use crate::Estimator;
 use crate::chi2::chi_square_quantile;
@@ -17,8 +17,8 @@ use crate::covariance::{
 use crate::error::EstimatorError;
 use crate::estimate::{Correction, Estimate, InitialBelief, plant_state};
 use crate::nominal::{
-    ERROR_DIM, ErrorMatrix, ErrorVector, ImuInput, Nominal, err, log_so3, mechanise_linearised,
-    right_jacobian, skew,
+    ERROR_DIM, ErrorMatrix, ErrorVector, ImuInput, Nominal, err, log_so3, mechanise_delta_linearised,
+    mechanise_linearised, right_jacobian, skew,
 };
 
 /// The largest fix dimension (motion capture and GNSS: 6).
@@ -359,13 +359,17 @@ impl Estimator for Ekf {
         self.init_with_covariance(belief, self.initial_covariance())
     }
 
-    /// Propagates from the state's time to `imu.t` holding the **previous** sample (zero-order
-    /// hold, causal): the interval `[t, imu.t)` is integrated with the sample taken at `t`, then
-    /// `imu` is held for the next interval. The first call (no held sample) only sets the time to
-    /// `imu.t` and holds `imu`; so does a call with `imu.t <= t` (a repeated or older sample
-    /// replaces the held one without propagating).
+    /// Propagates from the state's time to `imu.t`. A sample with the IMU's delta angle and delta
+    /// velocity (`imu.delta`, what the simulated IMU gives from its second sample on) is integrated
+    /// with them ([`crate::nominal::mechanise_delta`]: exact for a constant body rate and specific
+    /// force, and its attitude and velocity steps exact for any motion). A sample without one
+    /// holds the **previous** sample over the interval (zero-order hold, causal: the interval
+    /// `[t, imu.t)` is integrated with the sample taken at `t`, first order in `dt`). Either way
+    /// `imu` is then held (its rate is the estimate's body rate). The first call (no held sample)
+    /// only sets the time to `imu.t` and holds `imu`; so does a call with `imu.t <= t` (a repeated
+    /// or older sample replaces the held one without propagating).
     ///
-    /// Covariance: `P = F P F^T + Q` with `F` from [`crate::nominal::transition`] and `Q` from
+    /// Covariance: `P = F P F^T + Q` with `F` from [`crate::nominal::StepJacobian`] and `Q` from
     /// [`Ekf::process_noise`], symmetrised (computed on their blocks,
     /// [`crate::covariance::propagate`]).
     fn predict(&self, st: &mut EkfState, imu: &ImuSample) {
@@ -376,8 +380,14 @@ impl Estimator for Ekf {
         };
         let dt = imu.t - st.t;
         if dt > 0.0 {
-            let u = ImuInput { specific_force: held.specific_force, angular_rate: held.angular_rate };
-            let (next, f) = mechanise_linearised(&st.nominal, &u, dt, self.config.gravity_m_s2);
+            let g = self.config.gravity_m_s2;
+            let (next, f) = match &imu.delta {
+                Some(d) => mechanise_delta_linearised(&st.nominal, &ImuDelta { dt, ..*d }, g),
+                None => {
+                    let u = ImuInput { specific_force: held.specific_force, angular_rate: held.angular_rate };
+                    mechanise_linearised(&st.nominal, &u, dt, g)
+                }
+            };
             let q = self.process_noise_blocks(&f.jr, dt);
             st.covariance = propagate(&st.covariance, &f, &q);
             st.nominal = next;

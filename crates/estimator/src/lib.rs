@@ -34,6 +34,7 @@
 //!     t,
 //!     specific_force: Vector3::new(0.0, 0.0, 9.81),
 //!     angular_rate: Vector3::zeros(),
+//!     delta: None, // a sample made by hand: the filter holds it over the next interval
 //! };
 //! ekf.predict(&mut state, &hover(0.0)); // the first sample only sets the time
 //! ekf.predict(&mut state, &hover(0.005)); // integrates [0, 5 ms) with the first sample
@@ -79,8 +80,8 @@ pub trait Estimator: Clone + Send {
     fn init(&self, belief: &InitialBelief) -> Self::State;
 
     /// Propagates the state from its time to `imu.t` with the IMU; the first call only sets the
-    /// time. Which sample is held over the interval is the implementation's to document
-    /// ([`Ekf`] holds the previous one).
+    /// time. How the interval is integrated is the implementation's to document ([`Ekf`] uses the
+    /// sample's delta angle and delta velocity when it has them, else holds the previous sample).
     fn predict(&self, state: &mut Self::State, imu: &ImuSample);
 
     /// Corrects the state with an aiding fix, at the state's time; returns what was done.

@@ -1,11 +1,12 @@
-//! The nominal state, its error-state arithmetic and the IMU mechanisation with its exact
-//! discrete transition Jacobian.
+//! The nominal state, its error-state arithmetic and the IMU mechanisation (with a held sample, or
+//! with the IMU's delta angle and delta velocity) with its discrete transition Jacobian.
 //!
 //! Error state (15): `dx = (dp, dv, dtheta, db_a, db_g)` with the true state
 //! `p = p^ + dp`, `v = v^ + dv`, `q = q^ (x) Exp(dtheta)` (multiplicative error, a rotation vector
 //! in the **body** frame), `b_a = b_a^ + db_a`, `b_g = b_g^ + db_g`.
 
 use nalgebra::{Matrix3, SMatrix, SVector, UnitQuaternion, Vector3};
+use quad_dynamics::sensors::ImuDelta;
 
 /// Dimension of the error state.
 pub const ERROR_DIM: usize = 15;
@@ -149,16 +150,88 @@ fn advance(
 }
 
 /// [`mechanise`] and its Jacobian ([`StepJacobian`]) in one pass, sharing `R(q)` and
-/// `Exp(omega dt)` (what [`crate::Ekf`]'s predict uses).
+/// `Exp(omega dt)`.
 pub fn mechanise_linearised(x: &Nominal, u: &ImuInput, dt: f64, gravity: f64) -> (Nominal, StepJacobian) {
     let r = x.attitude.to_rotation_matrix().into_inner();
     let phi = (u.angular_rate - x.gyro_bias) * dt;
     let exp_phi = exp_so3(&phi);
     let next = advance(x, u, dt, gravity, &r, &exp_phi);
+    (next, StepJacobian::held(&r, &(u.specific_force - x.accel_bias), &exp_phi, &phi, dt))
+}
+
+/// `Gamma_1(phi) = sum_n [phi]x^n / (n + 1)!`, the left Jacobian of SO(3):
+/// `int_0^1 Exp(s phi) ds`, so that a constant body rate `omega` and specific force `f` over `dt`
+/// give the delta velocity `Gamma_1(omega dt) f dt`.
+pub fn gamma1(phi: &Vector3<f64>) -> Matrix3<f64> {
+    let a2 = phi.norm_squared();
+    let k = skew(phi);
+    let (c1, c2) = if a2 < 1e-8 {
+        (0.5 - a2 / 24.0, 1.0 / 6.0 - a2 / 120.0)
+    } else {
+        let a = a2.sqrt();
+        ((1.0 - a.cos()) / a2, (a - a.sin()) / (a2 * a))
+    };
+    Matrix3::identity() + k * c1 + k * k * c2
+}
+
+/// `Gamma_2(phi) = sum_n [phi]x^n / (n + 2)!`: `int_0^1 int_0^s Exp(u phi) du ds`, so that a
+/// constant body rate and specific force over `dt` move the position by `R Gamma_2(omega dt) f dt^2`
+/// (beside `v dt` and gravity's).
+pub fn gamma2(phi: &Vector3<f64>) -> Matrix3<f64> {
+    let a2 = phi.norm_squared();
+    let k = skew(phi);
+    let (c2, c3) = if a2 < 1e-6 {
+        (1.0 / 6.0 - a2 / 120.0, 1.0 / 24.0 - a2 / 720.0)
+    } else {
+        let a = a2.sqrt();
+        ((a - a.sin()) / (a2 * a), (0.5 * a2 + a.cos() - 1.0) / (a2 * a2))
+    };
+    Matrix3::identity() * 0.5 + k * c2 + k * k * c3
+}
+
+/// One step with the IMU's delta angle and delta velocity over `d.dt` ([`ImuDelta`], biases not
+/// removed), exact when the body rate and the specific force are constant over the step:
+///
+/// ```text
+/// phi = dtheta - b_g dt,        dv_c = dv - b_a dt              (the bias-corrected deltas)
+/// q(+) = q (x) Exp(phi)
+/// v(+) = v + R(q) dv_c - g e_z dt
+/// p(+) = p + v dt - g e_z dt^2 / 2 + R(q) Gamma_2(phi) Gamma_1(phi)^-1 dv_c dt
+/// ```
+/// For a constant body rate `omega` and specific force `f`, `phi = omega dt`,
+/// `dv_c = Gamma_1(phi) f dt`, and these are the exact integrals ([`gamma1`], [`gamma2`]); for
+/// any motion the attitude and velocity steps are exact integrals of what the IMU integrated.
+pub fn mechanise_delta(x: &Nominal, d: &ImuDelta, gravity: f64) -> Nominal {
+    mechanise_delta_linearised(x, d, gravity).0
+}
+
+/// [`mechanise_delta`] and its Jacobian ([`StepJacobian`]) in one pass (what [`crate::Ekf`]'s
+/// predict uses for samples with a delta).
+pub fn mechanise_delta_linearised(x: &Nominal, d: &ImuDelta, gravity: f64) -> (Nominal, StepJacobian) {
+    let dt = d.dt;
+    let r = x.attitude.to_rotation_matrix().into_inner();
+    let phi = d.angle - x.gyro_bias * dt;
+    let dv = d.velocity - x.accel_bias * dt;
+    let exp_phi = exp_so3(&phi);
+    let g1_inv = gamma1(&phi).try_inverse().unwrap_or_else(Matrix3::identity);
+    let m = gamma2(&phi) * g1_inv;
+    let m_dv = m * dv;
+    let g = Vector3::new(0.0, 0.0, gravity);
+    let mut attitude = x.attitude * exp_phi;
+    attitude.renormalize_fast();
+    let next = Nominal {
+        position: x.position + x.velocity * dt - g * (0.5 * dt * dt) + r * m_dv * dt,
+        velocity: x.velocity + r * dv - g * dt,
+        attitude,
+        accel_bias: x.accel_bias,
+        gyro_bias: x.gyro_bias,
+    };
     let jac = StepJacobian {
         dt,
-        r_fx: r * skew(&(u.specific_force - x.accel_bias)),
         r,
+        r_dvx: r * skew(&dv),
+        r_m: r * m,
+        r_mdvx: r * skew(&m_dv),
         exp_phi: exp_phi.to_rotation_matrix().into_inner(),
         jr: right_jacobian(&phi),
     };
@@ -169,48 +242,69 @@ pub fn mechanise_linearised(x: &Nominal, u: &ImuInput, dt: f64, gravity: f64) ->
 /// the identity or zero except
 ///
 /// ```text
-/// F_pv = I dt    F_pθ = F_vθ dt / 2    F_p,ba = F_v,ba dt / 2
-/// F_vθ = -R [f - b_a]x dt              F_v,ba = -R dt
-/// F_θθ = Exp(omega dt)^T               F_θ,bg = -Jr(omega dt) dt
+/// F_pv = I dt        F_pθ = -R [M dv]x dt     F_p,ba = -R M dt^2
+/// F_vθ = -R [dv]x    F_v,ba = -R dt
+/// F_θθ = Exp(phi)^T  F_θ,bg = -Jr(phi) dt
 /// ```
-/// so these five 3 x 3 matrices and `dt` carry all of it.
+/// with `dv` the bias-corrected velocity increment and `phi` the rotation of the step: for a held
+/// sample `dv = (f - b_a) dt`, `phi = omega dt` and `M = I / 2`; for a delta sample `M =
+/// Gamma_2(phi) Gamma_1(phi)^-1` ([`mechanise_delta`]; its dependence on the gyro bias, a term
+/// `F_p,bg = R [dv]x dt^2 / 12` to first order in `phi`, below 1e-7 at the project's rates, is
+/// left out). These 3 x 3 matrices and `dt` carry all of it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StepJacobian {
     /// Step, s.
     pub dt: f64,
     /// `R(q)` at the start of the step.
     pub r: Matrix3<f64>,
-    /// `R(q) [f - b_a]x`.
-    pub r_fx: Matrix3<f64>,
-    /// `Exp(omega dt)` as a rotation matrix (`F_θθ` is its transpose).
+    /// `R [dv]x`.
+    pub r_dvx: Matrix3<f64>,
+    /// `R M`.
+    pub r_m: Matrix3<f64>,
+    /// `R [M dv]x`.
+    pub r_mdvx: Matrix3<f64>,
+    /// `Exp(phi)` as a rotation matrix (`F_θθ` is its transpose).
     pub exp_phi: Matrix3<f64>,
-    /// `Jr(omega dt)` (`F_θ,bg = -Jr dt`; it also carries the gyro noise into the attitude).
+    /// `Jr(phi)` (`F_θ,bg = -Jr dt`; it also carries the gyro noise into the attitude).
     pub jr: Matrix3<f64>,
 }
 
 impl StepJacobian {
-    /// The blocks of the step at `x` with input `u` over `dt`.
+    /// The blocks of a held-sample step at `x` with input `u` over `dt` ([`mechanise`]).
     pub fn new(x: &Nominal, u: &ImuInput, dt: f64) -> Self {
         let r = x.attitude.to_rotation_matrix().into_inner();
         let phi = (u.angular_rate - x.gyro_bias) * dt;
+        Self::held(&r, &(u.specific_force - x.accel_bias), &exp_so3(&phi), &phi, dt)
+    }
+
+    /// The blocks of a held-sample step: `f` the bias-corrected specific force, `phi = omega dt`.
+    fn held(
+        r: &Matrix3<f64>,
+        f: &Vector3<f64>,
+        exp_phi: &UnitQuaternion<f64>,
+        phi: &Vector3<f64>,
+        dt: f64,
+    ) -> Self {
+        let r_dvx = r * skew(f) * dt;
         StepJacobian {
             dt,
-            r_fx: r * skew(&(u.specific_force - x.accel_bias)),
-            r,
-            exp_phi: exp_so3(&phi).to_rotation_matrix().into_inner(),
-            jr: right_jacobian(&phi),
+            r: *r,
+            r_dvx,
+            r_m: r * 0.5,
+            r_mdvx: r_dvx * 0.5,
+            exp_phi: exp_phi.to_rotation_matrix().into_inner(),
+            jr: right_jacobian(phi),
         }
     }
 
     /// The full 15 x 15 matrix.
     pub fn to_matrix(&self) -> ErrorMatrix {
         let dt = self.dt;
-        let h = 0.5 * dt * dt;
         let mut f = ErrorMatrix::identity();
         f.fixed_view_mut::<3, 3>(err::POS, err::VEL).copy_from(&(Matrix3::identity() * dt));
-        f.fixed_view_mut::<3, 3>(err::POS, err::ATT).copy_from(&(-self.r_fx * h));
-        f.fixed_view_mut::<3, 3>(err::POS, err::BA).copy_from(&(-self.r * h));
-        f.fixed_view_mut::<3, 3>(err::VEL, err::ATT).copy_from(&(-self.r_fx * dt));
+        f.fixed_view_mut::<3, 3>(err::POS, err::ATT).copy_from(&(-self.r_mdvx * dt));
+        f.fixed_view_mut::<3, 3>(err::POS, err::BA).copy_from(&(-self.r_m * (dt * dt)));
+        f.fixed_view_mut::<3, 3>(err::VEL, err::ATT).copy_from(&(-self.r_dvx));
         f.fixed_view_mut::<3, 3>(err::VEL, err::BA).copy_from(&(-self.r * dt));
         f.fixed_view_mut::<3, 3>(err::ATT, err::ATT).copy_from(&self.exp_phi.transpose());
         f.fixed_view_mut::<3, 3>(err::ATT, err::BG).copy_from(&(-self.jr * dt));
@@ -231,6 +325,11 @@ impl StepJacobian {
 /// Exp(Exp(omega dt)^T dθ - Jr(omega dt) dt db_g)` to first order.)
 pub fn transition(x: &Nominal, u: &ImuInput, dt: f64) -> ErrorMatrix {
     StepJacobian::new(x, u, dt).to_matrix()
+}
+
+/// The Jacobian of [`mechanise_delta`] at `x` (see [`StepJacobian`]).
+pub fn transition_delta(x: &Nominal, d: &ImuDelta, gravity: f64) -> ErrorMatrix {
+    mechanise_delta_linearised(x, d, gravity).1.to_matrix()
 }
 
 #[cfg(test)]

@@ -80,7 +80,7 @@ fn matched_config_takes_the_sensor_noises() {
 }
 
 fn hover(t: f64) -> ImuSample {
-    ImuSample { t, specific_force: Vector3::new(0.0, 0.0, 9.81), angular_rate: Vector3::zeros() }
+    ImuSample { t, specific_force: Vector3::new(0.0, 0.0, 9.81), angular_rate: Vector3::zeros(), delta: None }
 }
 
 #[test]
@@ -125,6 +125,7 @@ fn predict_holds_the_previous_sample() {
         t,
         specific_force: Vector3::new(0.0, 0.0, 9.81 + a),
         angular_rate: Vector3::zeros(),
+        delta: None,
     };
     ekf.predict(&mut st, &up(0.0, 1.0)); // first call: time only
     assert_eq!(ekf.estimate(&st).velocity, Vector3::zeros());

@@ -1,6 +1,8 @@
-//! Consistency: a Monte Carlo of seeded indoor flights (IMU + motion capture, the filter's noises
-//! equal to the sensors'), the average NEES over the runs at several times and the pooled NIS of
-//! the fixes inside two-sided chi-square bounds (Wilson–Hilferty).
+//! Consistency: a Monte Carlo of seeded flights (the filter's noises equal to the sensors'), the
+//! average NEES over the runs at several times and the pooled NIS of the fixes inside two-sided
+//! chi-square bounds (Wilson–Hilferty): indoors (IMU + motion capture) on a smooth motion with a
+//! constant body rate and on a brisk one whose body rates change all the time, and outdoors (IMU +
+//! GNSS + barometer + magnetometer) on the brisk one.
 //!
 //! Eleven statistics are checked (NEES of (p, v, att) and of all 15 states at five times, and the
 //! NIS), so each is held to the two-sided `1 - 0.05/11` bounds (Bonferroni): the family passes
@@ -42,17 +44,16 @@ fn drawn_belief(truth: &Nominal, p0: &ErrorMatrix, seed: u64) -> InitialBelief {
     }
 }
 
-/// Average NEES (p, v, att) and (all 15) at each check time, and the pooled NIS with its count
-/// and dimension.
+/// Average NEES (p, v, att) and (all 15) at each check time, and the pooled NIS: the sum of every
+/// accepted fix's NIS and of their dimensions (a chi-square of that many degrees of freedom).
 struct Summary {
     nees9: [f64; CHECK_TIMES_S.len()],
     nees15: [f64; CHECK_TIMES_S.len()],
     nis: f64,
-    fixes: usize,
+    dims: usize,
 }
 
-fn monte_carlo(runs: usize, seed0: u64) -> Summary {
-    let sensors_cfg = SensorsConfig::indoor();
+fn monte_carlo(runs: usize, seed0: u64, motion: Motion, sensors_cfg: SensorsConfig) -> Summary {
     let sensors = Sensors::new(&sensors_cfg, IMU_HZ).unwrap();
     let cfg = EkfConfig {
         init_position_sigma_m: 0.05,
@@ -62,9 +63,8 @@ fn monte_carlo(runs: usize, seed0: u64) -> Summary {
     };
     let ekf = Ekf::new(cfg).unwrap();
     let p0 = ekf.initial_covariance();
-    let motion = Motion::smooth();
     let ticks = CHECK_TIMES_S.map(|t| (t * IMU_HZ).round() as usize);
-    let mut s = Summary { nees9: [0.0; 5], nees15: [0.0; 5], nis: 0.0, fixes: 0 };
+    let mut s = Summary { nees9: [0.0; 5], nees15: [0.0; 5], nis: 0.0, dims: 0 };
     for run in 0..runs {
         let seed = seed0 + run as u64;
         fly(
@@ -77,9 +77,8 @@ fn monte_carlo(runs: usize, seed0: u64) -> Summary {
             |step| {
                 for c in step.corrections {
                     if let Correction::Accepted { nis, dim } = c {
-                        assert_eq!(*dim, 6);
                         s.nis += nis;
-                        s.fixes += 1;
+                        s.dims += dim;
                     }
                 }
                 if let Some(i) = ticks.iter().position(|&k| k == step.k) {
@@ -89,7 +88,7 @@ fn monte_carlo(runs: usize, seed0: u64) -> Summary {
             },
         );
     }
-    s.nis /= s.fixes as f64;
+    s.nis /= s.dims as f64;
     s
 }
 
@@ -102,7 +101,7 @@ fn check(s: &Summary, runs: usize) {
     };
     let (b9, f9) = bounds(runs, 9);
     let (b15, f15) = bounds(runs, 15);
-    let (bn, fnis) = bounds(s.fixes, 6);
+    let (bn, fnis) = bounds(s.dims, 1);
     let mut failures = Vec::new();
     for (i, t) in CHECK_TIMES_S.iter().enumerate() {
         println!(
@@ -118,8 +117,8 @@ fn check(s: &Summary, runs: usize) {
         }
     }
     println!(
-        "NIS over {} fixes (6-dim): {:.4} (95 %: [{:.4}, {:.4}], family: [{:.4}, {:.4}])",
-        s.fixes, s.nis, bn.0, bn.1, fnis.0, fnis.1
+        "NIS per dimension over {} fix dimensions: {:.4} (95 %: [{:.4}, {:.4}], family: [{:.4}, {:.4}])",
+        s.dims, s.nis, bn.0, bn.1, fnis.0, fnis.1
     );
     if !(s.nis > fnis.0 && s.nis < fnis.1) {
         failures.push(format!("NIS = {} outside {fnis:?}", s.nis));
@@ -127,11 +126,27 @@ fn check(s: &Summary, runs: usize) {
     assert!(failures.is_empty(), "{failures:#?}");
 }
 
-/// 50 flights of 4 s (seeds 2000..2049).
+/// 50 flights of 4 s (seeds 2000..2049), indoors, a constant body rate.
 #[test]
 fn nees_and_nis_within_chi_square_bounds() {
     let runs = 50;
-    check(&monte_carlo(runs, 2000), runs);
+    check(&monte_carlo(runs, 2000, Motion::smooth(), SensorsConfig::indoor()), runs);
+}
+
+/// 50 flights of 4 s (seeds 3000..3049), indoors, body rates that change all the time (the
+/// motion the IMU's deltas are for: with a held sample the filter was off by more than its
+/// covariance said in motion).
+#[test]
+fn nees_and_nis_within_chi_square_bounds_in_brisk_motion() {
+    let runs = 50;
+    check(&monte_carlo(runs, 3000, Motion::brisk(), SensorsConfig::indoor()), runs);
+}
+
+/// 50 flights of 4 s (seeds 4000..4049), outdoors (GNSS, barometer, magnetometer), brisk motion.
+#[test]
+fn nees_and_nis_within_chi_square_bounds_outdoors() {
+    let runs = 50;
+    check(&monte_carlo(runs, 4000, Motion::brisk(), SensorsConfig::outdoor()), runs);
 }
 
 /// 2000 flights (seeds 100000..101999): run with `cargo test -p estimator --test nees -- --ignored`
@@ -140,5 +155,5 @@ fn nees_and_nis_within_chi_square_bounds() {
 #[ignore = "large Monte Carlo, about a minute"]
 fn nees_large_sample() {
     let runs = 2000;
-    check(&monte_carlo(runs, 100_000), runs);
+    check(&monte_carlo(runs, 100_000, Motion::smooth(), SensorsConfig::indoor()), runs);
 }

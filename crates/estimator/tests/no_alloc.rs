@@ -54,6 +54,7 @@ fn predict_and_correct_allocate_nothing() {
             t,
             specific_force: Vector3::new(0.1, -0.1, 9.81),
             angular_rate: Vector3::new(0.01, 0.02, 0.1),
+            delta: None,
         };
         ekf.predict(&mut st, &imu);
         let c = ekf.correct(&mut st, &fixes[k % 3]);

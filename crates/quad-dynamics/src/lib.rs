@@ -45,7 +45,7 @@ pub use mixer::{MixOutput, Mixer};
 pub use params::{Layout, MotorModel, Vehicle};
 pub use plant::{Plant, Quadcopter, RotorCommand};
 pub use sensors::{
-    BaroFix, GnssFix, ImuSample, MagFix, Measurement, PoseFix, SensorState, Sensors, SensorsConfig,
+    BaroFix, GnssFix, ImuDelta, ImuSample, MagFix, Measurement, PoseFix, SensorState, Sensors, SensorsConfig,
 };
 pub use sim::{
     RotorSchedule, Sample, SimOptions, Tick, Trajectory, integrate_held, simulate, simulate_observed,

@@ -18,9 +18,12 @@
 //!   `f = R^T (a + g e_z) + omega_dot x r + omega x (omega x r) + b_a + n_a` and
 //!   `w = omega + b_g + n_g`, with `a` the true acceleration (world), `omega` and `omega_dot` the
 //!   body rates and their derivative, `r` the lever arm (body) — the acceleration of a point of a
-//!   rigid body. The white noise per sample is `n ~ N(0, (N_d / sqrt(dt))^2)` per axis, `N_d`
-//!   the noise density: a density `N_d` (unit/sqrt(Hz)) is a continuous white noise with
-//!   autocorrelation `N_d^2 delta(tau)`, and its average over `dt` has variance `N_d^2 / dt`. The biases start at
+//!   rigid body; and from the second call on the delta angle and delta velocity since the previous
+//!   call ([`ImuDelta`]: the integrals of the true motion between the two calls, plus the biases
+//!   and the integrated noise). The white noise per sample is `n ~ N(0, (N_d / sqrt(dt))^2)` per
+//!   axis, `N_d` the noise density: a density `N_d` (unit/sqrt(Hz)) is a continuous white noise
+//!   with autocorrelation `N_d^2 delta(tau)`, and its average over `dt` has variance `N_d^2 / dt`
+//!   (its integral over `dt`, in a delta, `N_d^2 dt`). The biases start at
 //!   `b(0) ~ N(0, sigma_turn_on^2)` per axis and walk as `b += sigma_rw sqrt(dt) n` (a Wiener
 //!   process sampled at the calls: variance grows as `sigma_rw^2 t`). This is the model and
 //!   discretization of RotorS / Kalibr (RotorS uses a Gauss-Markov bias with correlation times of
@@ -70,15 +73,39 @@ pub fn rng(seed: u64, stream: u64) -> ChaCha8Rng {
     r
 }
 
-/// One IMU sample, body FLU frame.
+/// One IMU sample, body FLU frame: the readings at its time, and what the IMU integrated since
+/// its previous sample.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ImuSample {
     /// Time of the sample, s.
     pub t: f64,
-    /// Specific force (acceleration minus gravity, as an accelerometer reads it), m/s^2.
+    /// Specific force (acceleration minus gravity, as an accelerometer reads it) at `t`, m/s^2.
     pub specific_force: Vector3<f64>,
-    /// Angular rate, rad/s.
+    /// Angular rate at `t`, rad/s.
     pub angular_rate: Vector3<f64>,
+    /// The delta angle and delta velocity since the previous sample (`None` for the first sample
+    /// of a flight, or a sample made by hand): what an estimator integrates.
+    pub delta: Option<ImuDelta>,
+}
+
+/// What an IMU integrates over the interval `(t - dt, t]` of a sample, in the body frame at the
+/// interval's start (coning and sculling included: the integrals of the true motion, as a real
+/// IMU approximates them from its internal samples, and as PX4's EKF2 consumes them):
+///
+/// ```text
+/// angle    = Log(R(t - dt)^T R(t)) + b_g dt + n_theta,        n_theta ~ N(0, N_g^2 dt)
+/// velocity = R(t - dt)^T (v_imu(t) - v_imu(t - dt) + g e_z dt) + b_a dt + n_v,   n_v ~ N(0, N_a^2 dt)
+/// ```
+/// with `v_imu = v + R (omega x r)` the velocity of the IMU at the lever arm `r`, `N_g`, `N_a` the
+/// noise densities and `b` the biases of the interval.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ImuDelta {
+    /// The interval, s.
+    pub dt: f64,
+    /// Delta angle (a rotation vector), rad.
+    pub angle: Vector3<f64>,
+    /// Delta velocity (the integral of the specific force), m/s.
+    pub velocity: Vector3<f64>,
 }
 
 /// A motion-capture fix: position (world ENU) and attitude (body FLU to world ENU).

@@ -1,12 +1,12 @@
 //! The validated sensor set ([`Sensors`]), its per-flight state ([`SensorState`]) and sampling.
 
-use nalgebra::{UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
 use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
 use super::config::{BaroConfig, GnssConfig, MagConfig, MocapConfig, SensorsConfig};
-use super::{BaroFix, GnssFix, ImuSample, MagFix, Measurement, PoseFix, rng, streams};
+use super::{BaroFix, GnssFix, ImuDelta, ImuSample, MagFix, Measurement, PoseFix, rng, streams};
 use crate::error::{DynamicsError, Validator};
 use crate::rotation::rotation_matrix;
 use crate::state::{StateVector, block, idx};
@@ -198,6 +198,7 @@ impl Sensors {
             gyro_bias,
             baro_bias: 0.0,
             last_imu_t: None,
+            imu_prev: None,
             last_baro_t: None,
             mocap_due: DueClock::default(),
             gnss_due: DueClock::default(),
@@ -213,8 +214,12 @@ impl Sensors {
     /// with `a = x_dot[3..6]`, `omega = x[9..12]`, `omega_dot = x_dot[9..12]`, `r` the lever arm.
     /// Angular rate: `omega + b_g + n_g`. Before the sample, each bias takes a random-walk step
     /// `walk sqrt(t - t_prev) n` over the time since the previous call (none at the first call).
-    /// Every call draws twelve normals from the IMU stream in a fixed order (accelerometer walk,
-    /// gyro walk, accelerometer noise, gyro noise; x, y, z each).
+    /// From the second call on, the sample carries the delta angle and delta velocity since the
+    /// previous call ([`super::ImuDelta`]: the true motion's integrals between the two states, with
+    /// the new biases over the interval and noise of variance `N^2 dt`). Every call draws eighteen
+    /// normals from the IMU stream in a fixed order (accelerometer walk, gyro walk, accelerometer
+    /// noise, gyro noise, delta-velocity noise, delta-angle noise; x, y, z each), the delta's also
+    /// at the first call (unused), so that the stream does not depend on which call is first.
     pub fn imu(
         &self,
         st: &mut SensorState,
@@ -231,6 +236,8 @@ impl Sensors {
         st.gyro_bias += normal3(&mut st.imu_rng) * (imu.gyro_bias_random_walk_rad_s2_per_sqrt_hz * walk);
         let accel_noise = normal3(&mut st.imu_rng) * self.imu.accel_white_m_s2;
         let gyro_noise = normal3(&mut st.imu_rng) * self.imu.gyro_white_rad_s;
+        let dv_noise = normal3(&mut st.imu_rng) * (imu.accel_noise_density_m_s2_per_sqrt_hz * walk);
+        let dtheta_noise = normal3(&mut st.imu_rng) * (imu.gyro_noise_density_rad_s_per_sqrt_hz * walk);
 
         let r_bw = rotation_matrix(&block(x, idx::EULER));
         let omega = block(x, idx::OMEGA);
@@ -239,10 +246,23 @@ impl Sensors {
         let r = &self.lever_arm;
         let specific_force =
             r_bw.transpose() * a_world + omega_dot.cross(r) + omega.cross(&omega.cross(r)) + st.accel_bias;
+        // The IMU's own velocity (at the lever arm), world.
+        let v_imu = block(x, idx::VEL) + r_bw * omega.cross(r);
+        let delta = st.imu_prev.filter(|_| elapsed > 0.0).map(|(r0, v0)| ImuDelta {
+            dt: elapsed,
+            angle: (Rotation3::from_matrix_unchecked(r0.transpose() * r_bw)).scaled_axis()
+                + st.gyro_bias * elapsed
+                + dtheta_noise,
+            velocity: r0.transpose() * (v_imu - v0 + Vector3::new(0.0, 0.0, gravity_m_s2 * elapsed))
+                + st.accel_bias * elapsed
+                + dv_noise,
+        });
+        st.imu_prev = Some((r_bw, v_imu));
         ImuSample {
             t,
             specific_force: specific_force + accel_noise,
             angular_rate: omega + st.gyro_bias + gyro_noise,
+            delta,
         }
     }
 
@@ -308,6 +328,8 @@ pub struct SensorState {
     gyro_bias: Vector3<f64>,
     baro_bias: f64,
     last_imu_t: Option<f64>,
+    /// The attitude (body to world) and the IMU's velocity (world) at the previous IMU call.
+    imu_prev: Option<(Matrix3<f64>, Vector3<f64>)>,
     last_baro_t: Option<f64>,
     mocap_due: DueClock,
     gnss_due: DueClock,
