@@ -266,7 +266,7 @@ fn the_realistic_world_of_the_star_config_is_valid() {
 #[test]
 fn the_estimate_on_the_star_stays_within_the_stated_bounds() {
     // docs/robustness.md states these bounds; the study measured (20 seeds) an estimate position
-    // RMS of about 0.17 cm indoors and 12.6 cm outdoors for the controllers that did not crash;
+    // RMS of about 0.155 cm indoors and 12.6 cm outdoors for the controllers that did not crash;
     // outdoors the attitude error is the tilt error left by 10 Hz GNSS aiding plus the compass heading.
     let vehicle = Vehicle::paper();
     let cfg = ExperimentConfig::star();
