@@ -390,11 +390,29 @@ fn identify_writes_a_vehicle_file_that_the_other_commands_fly() {
         log.to_str().unwrap(),
         "--out",
         out.to_str().unwrap(),
+        "--json",
+        dir.join("scores.json").to_str().unwrap(),
+        "--svg",
+        dir.join("figs").to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let printed = String::from_utf8_lossy(&o.stdout);
     assert!(printed.contains("d_h") && printed.contains("95 % intervals"), "{printed}");
     assert!(printed.contains("identified") && printed.contains("constant velocity"), "{printed}");
+    // The protocol's table, and its JSON with the names and horizons.
+    assert!(printed.contains("| naive | 50 |") && printed.contains("| output-error | 50 |"), "{printed}");
+    let scores: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("scores.json")).unwrap()).unwrap();
+    let names: Vec<&str> =
+        scores["models"].as_array().unwrap().iter().map(|m| m["name"].as_str().unwrap()).collect();
+    assert_eq!(names, ["naive", "physics-zero-rate", "identified", "output-error"]);
+    for h in ["1", "10", "25", "50"] {
+        let naive = &scores["models"][0]["horizons"][h];
+        assert!(naive["rotation_rad"].as_f64().unwrap() > 0.0, "{naive}");
+        assert!(naive["body_rate_rad_s"].is_number() && naive["position_m"].is_number(), "{naive}");
+    }
+    let svg = std::fs::read_to_string(dir.join("figs/protocol_horizons.svg")).unwrap();
+    assert!(svg.starts_with("<svg") && svg.contains("output-error"));
     let text = std::fs::read_to_string(&out).unwrap();
     assert!(
         text.contains("# Identified by `quadpinn identify`")

@@ -9,8 +9,9 @@ use experiments::store::write_bytes;
 use quad_dynamics::Vehicle;
 use quad_dynamics::params::RawVehicle;
 use sysid::{
-    AttitudeMode, ConstantVelocity, Nominal, SignalOptions, Signals, TEST_FLIGHTS, TRAIN_FLIGHTS, ThrustForm,
-    VehicleOptions, evaluate, fit_options_for, identify, table, to_vehicle,
+    AttitudeMode, ConstantVelocity, Nominal, OutputErrorOptions, Predictor, SignalOptions, Signals,
+    TEST_FLIGHTS, TRAIN_FLIGHTS, ThrustForm, VehicleOptions, evaluate, evaluate_protocol, fit_options_for,
+    fit_output_error, identify, table, to_vehicle,
 };
 
 use super::{git_revision, read_or_default};
@@ -52,6 +53,15 @@ pub struct IdentifyArgs {
     /// Battery voltage of the maximum thrust, V (default: the median of the fitted rows)
     #[arg(long)]
     vbat_v: Option<f64>,
+    /// Write the identification benchmark's protocol scores on the held-out logs as JSON here
+    /// ({"models": [{"name", "starts", "horizons": {"1": {...}, "10", "25", "50"}, "sum_1_50",
+    /// "per_flight"}]}; docs/identification.md, "The protocol")
+    #[arg(long)]
+    json: Option<PathBuf>,
+    /// Write the protocol's figure (mean error against horizon per model and quantity) as
+    /// protocol_horizons.svg into this directory
+    #[arg(long)]
+    svg: Option<PathBuf>,
 }
 
 fn load(path: &Path, opts: &SignalOptions) -> Result<Signals> {
@@ -72,6 +82,9 @@ pub fn main(args: IdentifyArgs) -> Result<()> {
     };
     if train_paths.is_empty() {
         bail!("no flight log to fit: give LOG files or --nanobench DIR");
+    }
+    if (args.json.is_some() || args.svg.is_some()) && test_paths.is_empty() {
+        bail!("`--json` and `--svg` score held-out logs: give --test LOG... or --nanobench DIR");
     }
     if let Some(v) = args.vbat_v
         && !(v.is_finite() && v > 0.0)
@@ -131,6 +144,62 @@ pub fn main(args: IdentifyArgs) -> Result<()> {
         let names: Vec<_> = test.iter().map(|s| s.name.as_str()).collect();
         println!("\nheld-out flights {names:?} (k-step attitude and rates replayed from the measurements):");
         print!("{}", table(&metrics));
+
+        let t_oe = Instant::now();
+        let oe = fit_output_error(&id.model, &train, &OutputErrorOptions::default());
+        let oe_s = t_oe.elapsed().as_secs_f64();
+        match &oe {
+            Some(oe) => {
+                println!(
+                    "\noutput-error rotation (fitted on 0.5 s windows of the training flights, {oe_s:.2} s):"
+                );
+                for (axis, a) in ["roll", "pitch", "yaw"].iter().zip(&oe.axes) {
+                    println!(
+                        "  {axis:<5} gain {:.4e}, damping {:.1} 1/s, bias {:+.3} rad/s^2, delay {} ms; body-rate RMS {:.4} rad/s",
+                        a.gain,
+                        a.damping_1_s,
+                        a.bias_rad_s2,
+                        a.delay_steps as f64 * train[0].dt_s * 1e3,
+                        a.rms_rad_s
+                    );
+                }
+            }
+            None => println!("\nno output-error row: the training flights have no usable 0.5 s window"),
+        }
+        let mut predictors =
+            vec![Predictor::Naive, Predictor::ZeroRate(&id.model), Predictor::Model(&id.model)];
+        predictors.extend(oe.as_ref().map(|m| Predictor::Model(m)));
+        let t_protocol = Instant::now();
+        let scores = evaluate_protocol(&predictors, &test);
+        let protocol_s = t_protocol.elapsed().as_secs_f64();
+        println!(
+            "\nthe identification benchmark's protocol (open loop from every valid start, 50 steps of \
+             {:.0} ms, only the logged commands; mean error norms, in brackets the ratio to naive; \
+             {} start points, {protocol_s:.2} s):",
+            test[0].dt_s * 1e3,
+            scores[0].pooled.starts
+        );
+        print!("{}", sysid::protocol::table(&scores));
+        if let Some(path) = &args.json {
+            let text = serde_json::to_string_pretty(&protocol_json(&scores)).context("writing the scores")?;
+            write_bytes(path, text.as_bytes()).with_context(|| format!("writing {}", path.display()))?;
+            println!("wrote {}", path.display());
+        }
+        if let Some(dir) = &args.svg {
+            let names: Vec<&str> = scores.iter().map(|m| m.name.as_str()).collect();
+            let curves: Vec<Vec<[f64; 4]>> = scores.iter().map(|m| m.pooled.mean.clone()).collect();
+            let titles = [
+                "position error (m)",
+                "velocity error (m/s)",
+                "rotation error (rad)",
+                "body-rate error (rad/s)",
+            ];
+            let svg = experiments::figures::horizon_figure(&titles, &names, &curves, test[0].dt_s)?;
+            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+            let path = dir.join("protocol_horizons.svg");
+            write_bytes(&path, svg.as_bytes()).with_context(|| format!("writing {}", path.display()))?;
+            println!("wrote {}", path.display());
+        }
     }
     println!(
         "\nread {read_s:.2} s, fit {fit_s:.3} s ({:.3} s per minute of flight)",
@@ -145,6 +214,37 @@ pub fn main(args: IdentifyArgs) -> Result<()> {
         println!("wrote {}", out.display());
     }
     Ok(())
+}
+
+/// The protocol's scores as JSON: per model its start points, the mean errors at the protocol's
+/// horizons, their sums over h = 1..=50, and the same per flight.
+fn protocol_json(scores: &[sysid::ModelScores]) -> serde_json::Value {
+    use serde_json::{Map, Value, json};
+    let quantities = |e: [f64; 4]| -> Value {
+        Value::Object(
+            sysid::protocol::QUANTITIES
+                .iter()
+                .zip(e)
+                .map(|(q, x)| (q.to_string(), json!(x)))
+                .collect::<Map<_, _>>(),
+        )
+    };
+    let scores_json = |s: &sysid::Scores| -> Value {
+        let horizons: Map<String, Value> =
+            sysid::protocol::HORIZONS.iter().map(|&h| (h.to_string(), quantities(s.at(h)))).collect();
+        json!({"starts": s.starts, "horizons": horizons, "sum_1_50": quantities(s.sum())})
+    };
+    let models: Vec<Value> = scores
+        .iter()
+        .map(|m| {
+            let mut v = scores_json(&m.pooled);
+            v["name"] = json!(m.name);
+            v["per_flight"] =
+                m.per_flight.iter().map(|(f, s)| json!({"flight": f, "scores": scores_json(s)})).collect();
+            v
+        })
+        .collect();
+    json!({ "protocol": "Busetto et al. 2026 (arXiv 2512.14450): 50-step open-loop rollouts", "models": models })
 }
 
 /// The vehicle as TOML, headed by its provenance (logs, revision, where each field came from).

@@ -279,3 +279,60 @@ pub fn errors_figure(path: &Path, model: &FlatModel, series: &[Series<'_>]) -> R
     let names: Vec<&str> = series.iter().map(|s| s.name).collect();
     time_panels("the errors figure", (1600, 800), (2, 3), path.duration(), 60, &names, panels)
 }
+
+/// Prediction error against horizon (the identification protocol's figure): one panel per
+/// quantity (`titles`), one line per model, `curves[m][h - 1][q]` the mean error of model `m` at
+/// horizon `h` steps of `dt_s`; the x axis in milliseconds.
+pub fn horizon_figure(
+    titles: &[&str; 4],
+    names: &[&str],
+    curves: &[Vec<[f64; 4]>],
+    dt_s: f64,
+) -> Result<String, FigureError> {
+    let e = err("horizon figure");
+    let steps = curves.iter().map(Vec::len).max().unwrap_or(0);
+    let t_end = steps as f64 * dt_s * 1e3;
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (1000, 720)).into_drawing_area();
+        root.fill(&WHITE).map_err(&e)?;
+        for (q, area) in root.split_evenly((2, 2)).iter().enumerate() {
+            let hi = curves.iter().flatten().map(|m| m[q]).filter(|v| v.is_finite()).fold(0.0, f64::max);
+            let mut chart = ChartBuilder::on(area)
+                .caption(titles[q], ("sans-serif", 16))
+                .margin(10)
+                .margin_right(24)
+                .x_label_area_size(32)
+                .y_label_area_size(60)
+                .build_cartesian_2d(0f64..t_end, 0f64..(hi * 1.05).max(1e-9))
+                .map_err(&e)?;
+            chart
+                .configure_mesh()
+                .x_desc("horizon (ms)")
+                .x_label_formatter(&|x| format!("{x:.0}"))
+                .draw()
+                .map_err(&e)?;
+            for (i, (curve, name)) in curves.iter().zip(names).enumerate() {
+                let c = color(i);
+                let points = curve.iter().enumerate().map(|(h, m)| ((h + 1) as f64 * dt_s * 1e3, m[q]));
+                let drawn = chart.draw_series(LineSeries::new(points, c.stroke_width(2))).map_err(&e)?;
+                if q == 0 {
+                    drawn
+                        .label(*name)
+                        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+                }
+            }
+            if q == 0 {
+                chart
+                    .configure_series_labels()
+                    .position(SeriesLabelPosition::UpperLeft)
+                    .background_style(WHITE.mix(0.8))
+                    .border_style(BLACK)
+                    .draw()
+                    .map_err(&e)?;
+            }
+        }
+        root.present().map_err(&e)?;
+    }
+    Ok(svg)
+}

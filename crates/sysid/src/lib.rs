@@ -13,6 +13,10 @@
 //! 2. [`identify`] ([`fit`]): thrust map + vertical drag, horizontal drag, rotation, motor lag.
 //! 3. [`evaluate`] ([`eval`]): one-step and k-step errors of any [`AccelModel`] ([`models`]):
 //!    [`ConstantVelocity`], [`Nominal`] (Förster 2015), [`Identified`].
+//! 4. [`evaluate_protocol`] ([`protocol`]): the nano-drone identification benchmark's protocol,
+//!    open-loop full-state rollouts of 50 steps from every valid start point, scored at
+//!    h = 1, 10, 25, 50 against the naive and physics rows; [`fit_output_error`]
+//!    ([`output_error`]) fits the rotation to that multi-step error.
 //!
 //! ## Models, units and frames
 //!
@@ -95,6 +99,8 @@ pub mod fit;
 pub mod hybrid;
 pub mod lstsq;
 pub mod models;
+pub mod output_error;
+pub mod protocol;
 pub mod signals;
 pub mod vehicle;
 
@@ -107,5 +113,7 @@ pub use models::{
     Accel, AccelModel, ConstantVelocity, GRAVITY_M_S2, Identified, Nominal, RotationalCoefficients, State,
     ThrustMap, filtered_thrusts,
 };
+pub use output_error::{AxisModel, OutputError, OutputErrorOptions, fit_output_error};
+pub use protocol::{ModelScores, Predictor, Scores, evaluate_protocol};
 pub use signals::{LagOption, SignalOptions, Signals};
 pub use vehicle::{FieldSource, Source, VehicleFit, VehicleOptions, fit_options_for, to_vehicle};

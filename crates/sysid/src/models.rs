@@ -53,6 +53,12 @@ pub trait AccelModel {
     }
     /// The accelerations for the given (possibly lagged) rotor thrusts.
     fn accel_from_thrusts(&self, state: &State, thrusts_n: &[f64; 4]) -> Accel;
+    /// The accelerations at row `row` of a flight whose (lagged) rotor thrusts are `thrusts`: a
+    /// model with a command delay reads earlier rows (the default reads `thrusts[row]`, as
+    /// [`AccelModel::accel_from_thrusts`]). What the protocol's rollouts call.
+    fn accel_at(&self, state: &State, thrusts: &[[f64; 4]], row: usize) -> Accel {
+        self.accel_from_thrusts(state, &thrusts[row])
+    }
     /// The accelerations with the steady-state thrusts.
     fn predict(&self, state: &State, pwm: &[f64; 4], vbat_v: f64) -> Accel {
         self.accel_from_thrusts(state, &self.rotor_thrusts_n(pwm, vbat_v))
