@@ -442,3 +442,30 @@ fn identify_writes_a_vehicle_file_that_the_other_commands_fly() {
     std::fs::write(&bad, "t,x,y,z\n0,0,0,0\n0.01,0,0,0\n").unwrap();
     expect_error(&["identify", bad.to_str().unwrap()], &["bad.csv", "line 1", "lacks", "u1"]);
 }
+
+#[test]
+fn identify_runs_the_protocol_on_the_shipped_nanobench_flights() {
+    // data/nanobench: the dataset's flights, gzip-compressed, in the repository (a fresh clone
+    // needs nothing else). The numbers of docs/identification.md's protocol table.
+    let dir = scratch("identify-nanobench");
+    let data = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/nanobench");
+    let json = dir.join("scores.json");
+    let o = quadpinn(&["identify", "--nanobench", data.to_str().unwrap(), "--json", json.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let scores: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let models = scores["models"].as_array().unwrap();
+    let at50 = |i: usize, q: &str| models[i]["horizons"]["50"][q].as_f64().unwrap();
+    assert_eq!(models[0]["starts"], 6119, "the test flights' start points");
+    let flights: Vec<&str> =
+        models[0]["per_flight"].as_array().unwrap().iter().map(|f| f["flight"].as_str().unwrap()).collect();
+    assert_eq!(
+        flights,
+        ["B2_circle_fast_rep2", "B3_figure8_fast_rep1", "B5_helix_fast_rep1", "B6_linear_ramp_rep1"]
+    );
+    // The page's findings: the one-step identified model drifts worse than holding the state in
+    // rotation, the output-error rotation does not, and beats naive in body rate and position.
+    assert!(at50(2, "rotation_rad") > 2.0 * at50(0, "rotation_rad"));
+    assert!(at50(3, "rotation_rad") < at50(0, "rotation_rad"));
+    assert!(at50(3, "body_rate_rad_s") < 0.7 * at50(0, "body_rate_rad_s"));
+    assert!(at50(3, "position_m") < 0.16 * at50(0, "position_m"));
+}

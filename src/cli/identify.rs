@@ -31,10 +31,12 @@ enum FormArg {
 
 #[derive(clap::Args)]
 pub struct IdentifyArgs {
-    /// Flight logs to fit (NanoBench CSV or the plain CSV of docs/identification.md)
+    /// Flight logs to fit (NanoBench CSV or the plain CSV of docs/identification.md, either
+    /// gzip-compressed or not)
     logs: Vec<PathBuf>,
     /// Fit and test on the fixed NanoBench split (sysid::TRAIN_FLIGHTS, TEST_FLIGHTS) found in
-    /// this directory, instead of LOGS / --test
+    /// this directory (NAME.csv or NAME.csv.gz; the repository ships them in data/nanobench),
+    /// instead of LOGS / --test
     #[arg(long, conflicts_with_all = ["logs", "test"])]
     nanobench: Option<PathBuf>,
     /// Held-out logs: prediction errors of every model on them (never fitted)
@@ -67,7 +69,9 @@ pub struct IdentifyArgs {
 fn load(path: &Path, opts: &SignalOptions) -> Result<Signals> {
     let file = std::fs::File::open(path).with_context(|| format!("reading {}", path.display()))?;
     let name =
-        path.file_stem().map_or_else(|| path.display().to_string(), |s| s.to_string_lossy().into_owned());
+        path.file_name().map_or_else(|| path.display().to_string(), |s| s.to_string_lossy().into_owned());
+    let name = name.strip_suffix(".gz").unwrap_or(&name);
+    let name = name.strip_suffix(".csv").unwrap_or(name).to_string();
     Signals::read(&name, std::io::BufReader::new(file), opts)
         .with_context(|| format!("flight log {}", path.display()))
 }
@@ -75,7 +79,16 @@ fn load(path: &Path, opts: &SignalOptions) -> Result<Signals> {
 pub fn main(args: IdentifyArgs) -> Result<()> {
     let (train_paths, test_paths): (Vec<PathBuf>, Vec<PathBuf>) = match &args.nanobench {
         Some(dir) => {
-            let at = |names: &[&str]| names.iter().map(|n| dir.join(format!("{n}.csv"))).collect();
+            // The dataset's `NAME.csv`, or the repository's `NAME.csv.gz` (data/nanobench).
+            let at = |names: &[&str]| {
+                names
+                    .iter()
+                    .map(|n| {
+                        let csv = dir.join(format!("{n}.csv"));
+                        if csv.exists() { csv } else { dir.join(format!("{n}.csv.gz")) }
+                    })
+                    .collect()
+            };
             (at(&TRAIN_FLIGHTS), at(&TEST_FLIGHTS))
         }
         None => (args.logs.clone(), args.test.clone()),

@@ -2,7 +2,7 @@
 //! battery voltage range.
 //!
 //! ```text
-//! cargo run --release -p flightlog --example summary -- /work/shared/data/nanobench/*.csv
+//! cargo run --release -p flightlog --example summary -- data/nanobench/*.csv.gz
 //! ```
 
 use std::fs::File;

@@ -1,7 +1,7 @@
 //! Parsing a CSV log from any [`std::io::Read`]: format detection from the header, per-field
 //! checks (number, finite), strictly increasing time, quaternion norm, and gap detection.
 
-use std::io::Read;
+use std::io::{BufRead, BufReader, Read};
 use std::str::FromStr;
 
 use csv::{ReaderBuilder, StringRecord, Trim};
@@ -97,8 +97,9 @@ impl ReadOptions {
     }
 }
 
-/// Reads a log from CSV text (see the crate docs for the formats). Does no file IO itself: pass
-/// a `File`, a `BufReader`, a byte slice, ...
+/// Reads a log from CSV text (see the crate docs for the formats), or from its gzip compression
+/// (a `.csv.gz`, recognised by its first two bytes). Does no file IO itself: pass a `File`, a
+/// `BufReader`, a byte slice, ...
 ///
 /// # Errors
 /// Invalid options, malformed CSV, missing or duplicate columns, a field that is not a finite
@@ -106,7 +107,13 @@ impl ReadOptions {
 /// `max_gap_s`) a gap too long: each with the file line (header = line 1) and column.
 pub fn read(reader: impl Read, options: &ReadOptions) -> Result<FlightLog, FlightLogError> {
     options.validate()?;
-    let mut csv = ReaderBuilder::new().trim(Trim::All).from_reader(reader);
+    // Gzip-compressed text (a `.csv.gz`) is read through its decompression, told by its magic
+    // bytes, whatever the file is called.
+    let mut buffered = BufReader::new(reader);
+    let gzip = buffered.fill_buf().map_err(csv::Error::from)?.starts_with(&[0x1f, 0x8b]);
+    let text: Box<dyn Read> =
+        if gzip { Box::new(flate2::bufread::MultiGzDecoder::new(buffered)) } else { Box::new(buffered) };
+    let mut csv = ReaderBuilder::new().trim(Trim::All).from_reader(text);
     let header = csv.headers()?.clone();
     let layout = Layout::from_header(&header, options.format)?;
 

@@ -357,3 +357,17 @@ fn from_str_uses_the_default_options() {
     let log: flightlog::FlightLog = plain_file(&["0", "0.01", "0.02"]).parse().unwrap();
     assert_eq!(log.len(), 3);
 }
+
+#[test]
+fn gzip_compressed_logs_read_as_their_text() {
+    use std::io::Write;
+    let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::default());
+    gz.write_all(SLICE.as_bytes()).unwrap();
+    let bytes = gz.finish().unwrap();
+    let plain = read(SLICE.as_bytes(), &default()).unwrap();
+    let unzipped = read(bytes.as_slice(), &default()).unwrap();
+    assert_eq!(unzipped, plain);
+    // A truncated archive is an error, not a panic or a short log.
+    let err = read(&bytes[..bytes.len() / 2], &default()).unwrap_err();
+    assert!(!err.to_string().is_empty());
+}

@@ -4,7 +4,7 @@
 //! resampling, lag estimation, differentiation) of the same logs.
 //!
 //! Run: `cargo bench -p sysid --bench identify`. The logs are read from `$NANOBENCH_DIR`, default
-//! `../shared/data/nanobench` beside the repository; without them the bench uses the slice in
+//! the repository's data/nanobench; without them the bench uses the slice in
 //! crates/flightlog/tests/data (5.7 s of one flight) and says so.
 
 use std::hint::black_box;
@@ -14,18 +14,17 @@ use std::time::Duration;
 use criterion::{Criterion, criterion_group, criterion_main};
 use sysid::{FitOptions, SignalOptions, Signals, TRAIN_FLIGHTS, identify};
 
+#[path = "../examples/common/mod.rs"]
+mod common;
+
 fn logs() -> (String, Vec<(String, flightlog::FlightLog)>) {
-    let dir = std::env::var("NANOBENCH_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|_| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/nanobench"));
+    let dir = std::env::var("NANOBENCH_DIR").map_or_else(|_| common::default_dir(), PathBuf::from);
     let read = |path: &PathBuf| {
         let file = std::fs::File::open(path).ok()?;
         flightlog::read(std::io::BufReader::new(file), &flightlog::ReadOptions::default()).ok()
     };
-    let found: Option<Vec<_>> = TRAIN_FLIGHTS
-        .iter()
-        .map(|n| read(&dir.join(format!("{n}.csv"))).map(|l| (n.to_string(), l)))
-        .collect();
+    let found: Option<Vec<_>> =
+        TRAIN_FLIGHTS.iter().map(|n| read(&common::log_path(&dir, n)).map(|l| (n.to_string(), l))).collect();
     match found {
         Some(v) => (format!("the {} training flights in {}", v.len(), dir.display()), v),
         None => {

@@ -2,7 +2,7 @@
 //! training flights and evaluates it beside the physics on the held-out flights.
 //!
 //! `cargo run --release -p sysid --example hybrid -- [DATA_DIR] [--csv PATH] [--csv-flight NAME]
-//! [--svg PATH] [--seed N] [--compare]` (default `/work/shared/data/nanobench`): fits [`sysid::identify`] on
+//! [--svg PATH] [--seed N] [--compare]` (default: the repository's data/nanobench): fits [`sysid::identify`] on
 //! [`sysid::TRAIN_FLIGHTS`], trains [`sysid::train_hybrid`] on the same flights (early stopping on
 //! [`sysid::VALIDATION_FLIGHTS`]), prints the training report and time and the table of
 //! [`sysid::table`] on [`sysid::TEST_FLIGHTS`] for constant velocity, nominal, identified and
@@ -24,15 +24,17 @@ use sysid::{
 
 type Res<T> = Result<T, Box<dyn std::error::Error>>;
 
+mod common;
+
 fn load(dir: &str, names: &[&str]) -> Res<Vec<Signals>> {
     let opts = SignalOptions::default();
     names
         .iter()
         .map(|name| {
-            let path = format!("{dir}/{name}.csv");
-            let file = std::fs::File::open(&path).map_err(|e| format!("{path}: {e}"))?;
+            let path = common::log_path(std::path::Path::new(dir), name);
+            let file = std::fs::File::open(&path).map_err(|e| format!("{}: {e}", path.display()))?;
             Ok(Signals::read(name, std::io::BufReader::new(file), &opts)
-                .map_err(|e| format!("{path}: {e}"))?)
+                .map_err(|e| format!("{}: {e}", path.display()))?)
         })
         .collect()
 }
@@ -48,7 +50,7 @@ struct Args {
 
 fn args() -> Res<Args> {
     let mut a = Args {
-        dir: "/work/shared/data/nanobench".into(),
+        dir: common::default_dir().display().to_string(),
         csv: None,
         svg: None,
         csv_flight: TEST_FLIGHTS[0].into(),

@@ -1,8 +1,8 @@
 //! Identifies the Crazyflie 2.1 of the NanoBench flights and evaluates three acceleration models
 //! on held-out flights.
 //!
-//! `cargo run --release -p sysid --example nanobench -- [DATA_DIR]` (default
-//! `/work/shared/data/nanobench`): reads every flight of [`sysid::TRAIN_FLIGHTS`] and
+//! `cargo run --release -p sysid --example nanobench -- [DATA_DIR]` (default: the repository's
+//! data/nanobench): reads every flight of [`sysid::TRAIN_FLIGHTS`] and
 //! [`sysid::TEST_FLIGHTS`], fits on the training flights, prints the parameters with their 95 %
 //! intervals, the evaluation table on the test flights and the wall time of the fit.
 
@@ -13,13 +13,19 @@ use sysid::{
     ThrustTarget, evaluate, identify, table,
 };
 
-fn load(dir: &str, names: &[&str], opts: &SignalOptions) -> Result<Vec<Signals>, Box<dyn std::error::Error>> {
+mod common;
+
+fn load(
+    dir: &std::path::Path,
+    names: &[&str],
+    opts: &SignalOptions,
+) -> Result<Vec<Signals>, Box<dyn std::error::Error>> {
     let mut out = vec![];
     for name in names {
-        let path = format!("{dir}/{name}.csv");
-        let file = std::fs::File::open(&path).map_err(|e| format!("{path}: {e}"))?;
+        let path = common::log_path(dir, name);
+        let file = std::fs::File::open(&path).map_err(|e| format!("{}: {e}", path.display()))?;
         let log = flightlog::read(std::io::BufReader::new(file), &flightlog::ReadOptions::default())
-            .map_err(|e| format!("{path}: {e}"))?;
+            .map_err(|e| format!("{}: {e}", path.display()))?;
         let sig = Signals::from_log(name, &log, opts)?;
         println!(
             "{:<24} rows {:>5}  usable {:>5}  evaluable {:>5}  gaps {:>2}  lag IMU {:>+5.1} ms ({:.2}) motor {:>+5.1} ms ({:.2})  IMU bias ({:+.3}, {:+.3}, {:+.3}) m/s^2",
@@ -42,7 +48,7 @@ fn load(dir: &str, names: &[&str], opts: &SignalOptions) -> Result<Vec<Signals>,
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let dir = std::env::args().nth(1).unwrap_or_else(|| "/work/shared/data/nanobench".to_string());
+    let dir = std::env::args().nth(1).map_or_else(common::default_dir, std::path::PathBuf::from);
     let sopts = SignalOptions::default();
     println!("train flights:");
     let train = load(&dir, &TRAIN_FLIGHTS, &sopts)?;

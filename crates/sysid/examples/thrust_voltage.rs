@@ -5,23 +5,25 @@
 //! model").
 //!
 //! `cargo run --release -p sysid --example thrust_voltage -- [DATA_DIR]` (default
-//! `/work/shared/data/nanobench`).
+//! the repository's data/nanobench).
 
 use sysid::{
     AttitudeMode, FitOptions, SignalOptions, Signals, TEST_FLIGHTS, TRAIN_FLIGHTS, evaluate, identify, table,
 };
+mod common;
+
 /// Every flight of `names` from `dir`; a file that does not read stops the example.
-fn load(dir: &str, names: &[&str]) -> Vec<Signals> {
+fn load(dir: &std::path::Path, names: &[&str]) -> Vec<Signals> {
     names
         .iter()
         .map(|n| {
-            let f = std::fs::File::open(format!("{dir}/{n}.csv")).unwrap();
+            let f = std::fs::File::open(common::log_path(dir, n)).unwrap();
             Signals::read(n, std::io::BufReader::new(f), &SignalOptions::default()).unwrap()
         })
         .collect()
 }
 fn main() {
-    let dir = std::env::args().nth(1).unwrap_or_else(|| "/work/shared/data/nanobench".to_string());
+    let dir = std::env::args().nth(1).map_or_else(common::default_dir, std::path::PathBuf::from);
     let (train, test) = (load(&dir, &TRAIN_FLIGHTS), load(&dir, &TEST_FLIGHTS));
     for s in train.iter().chain(&test) {
         let v: Vec<f64> = s.vbat_v.iter().zip(&s.evaluable).filter(|(_, e)| **e).map(|(v, _)| *v).collect();
