@@ -65,6 +65,10 @@ pub struct EkfConfig {
     /// quantile of this probability for the fix's dimension (Wilson–Hilferty). Absent (the
     /// default): no gate, every usable fix is applied.
     pub innovation_gate_probability: Option<f64>,
+    /// Health bound: the estimate is unhealthy while its position uncertainty
+    /// `sqrt(trace P_pp)` (m, the 1-sigma radius) is above this (`EkfState::is_healthy`; what a
+    /// failsafe watches when fixes stop). Absent (the default): always healthy.
+    pub max_position_sigma_m: Option<f64>,
 }
 
 impl Default for EkfConfig {
@@ -88,6 +92,7 @@ impl Default for EkfConfig {
             mag_field_world: quad_dynamics::sensors::MagConfig::default().field_world,
             gravity_m_s2: 9.81,
             innovation_gate_probability: None,
+            max_position_sigma_m: None,
         }
     }
 }
@@ -167,6 +172,9 @@ impl EkfConfig {
         c.positive("gravity_m_s2", self.gravity_m_s2);
         if let Some(p) = self.innovation_gate_probability {
             c.check(p > 0.0 && p < 1.0, "innovation_gate_probability", p, "a probability in (0, 1)");
+        }
+        if let Some(s) = self.max_position_sigma_m {
+            c.positive("max_position_sigma_m", s);
         }
         c.finish()
     }

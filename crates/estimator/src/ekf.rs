@@ -71,6 +71,16 @@ impl EkfState {
         &self.covariance
     }
 
+    /// The position uncertainty, `sqrt(trace P_pp)`: the 1-sigma radius of the position error, m.
+    /// It grows while no fix constrains the position (dead reckoning on the IMU).
+    pub fn position_sigma_m(&self) -> f64 {
+        self.covariance
+            .fixed_view::<3, 3>(crate::nominal::err::POS, crate::nominal::err::POS)
+            .trace()
+            .max(0.0)
+            .sqrt()
+    }
+
     /// The IMU sample held over the next interval (the last one given to `predict`).
     pub fn held_imu(&self) -> Option<&ImuSample> {
         self.held.as_ref()
@@ -111,6 +121,13 @@ impl TryFrom<EkfConfig> for Ekf {
 }
 
 impl Ekf {
+    /// Whether the estimate `st` is healthy: its position uncertainty
+    /// ([`EkfState::position_sigma_m`]) within the config's `max_position_sigma_m` (always, without
+    /// a bound).
+    pub fn is_healthy(&self, st: &EkfState) -> bool {
+        self.config.max_position_sigma_m.is_none_or(|b| st.position_sigma_m() <= b)
+    }
+
     /// Validates `config` (see [`EkfConfig::validate`]).
     pub fn new(config: EkfConfig) -> Result<Self, EstimatorError> {
         config.validate()?;

@@ -20,7 +20,7 @@
 //! same flight and another source's presence changes nothing else.
 
 use estimator::{Ekf, EkfConfig};
-use quad_dynamics::sensors::{Sensors, SensorsConfig};
+use quad_dynamics::sensors::{SensorFaults, Sensors, SensorsConfig};
 use quad_dynamics::{MotorModel, SimOptions, Vehicle, Wind, WindConfig};
 use serde::{Deserialize, Serialize};
 
@@ -113,6 +113,10 @@ pub struct ConditionsConfig {
     pub wind: WindConfig,
     /// The flown vehicle against the nominal one.
     pub mismatch: MismatchConfig,
+    /// Faults of the aiding sensors during the flight (occlusions, dropped and glitched fixes,
+    /// GNSS outages and jumps; `quad_dynamics::sensors::SensorFaults`): only with
+    /// `estimator = "ekf"`.
+    pub faults: SensorFaults,
 }
 
 /// A `[conditions]` value out of range.
@@ -254,6 +258,14 @@ impl Conditions {
     ) -> Result<Self, ConditionsError> {
         let mut errors = Vec::new();
         config.mismatch.check(&mut errors);
+        if config.estimator == EstimatorKind::Truth && !config.faults.is_none() {
+            errors.push((
+                "conditions.faults".to_string(),
+                "set".to_string(),
+                "no faults with estimator = \"truth\": they act on the sensors the EKF reads (estimator = \"ekf\")"
+                    .to_string(),
+            ));
+        }
         if !errors.is_empty() {
             return Err(ConditionsError::Invalid(errors));
         }
@@ -265,7 +277,7 @@ impl Conditions {
             EstimatorKind::Truth => None,
             EstimatorKind::Ekf => {
                 let models = config.sensor_models();
-                let sensors = Sensors::new(&models, sim.tick_hz)?;
+                let sensors = Sensors::new(&models, sim.tick_hz)?.with_faults(&config.faults)?;
                 let ekf_cfg =
                     config.ekf.clone().unwrap_or_else(|| EkfConfig::matched(&models, nominal.gravity));
                 Some(InLoop { sensors, ekf: Ekf::new(ekf_cfg)? })

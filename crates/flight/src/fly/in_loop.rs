@@ -4,7 +4,7 @@
 
 use estimator::{Ekf, EkfState, Estimator, InitialBelief};
 use nalgebra::{UnitQuaternion, Vector3};
-use quad_dynamics::sensors::{Measurement, SensorState, Sensors};
+use quad_dynamics::sensors::{FaultCounts, Measurement, SensorState, Sensors};
 use quad_dynamics::state::{block, idx};
 use quad_dynamics::{StateVector, Tick};
 use serde::{Deserialize, Serialize};
@@ -31,6 +31,19 @@ pub struct EstimationErrors {
     /// positive definite) or its gate rejected: nothing is dropped silently.
     #[serde(default)]
     pub fixes_refused: usize,
+    /// Time the estimate was unhealthy (its position uncertainty above the EKF's
+    /// `max_position_sigma_m`), s.
+    #[serde(default)]
+    pub unhealthy_s: f64,
+    /// When it first was, s (`None`: never).
+    #[serde(default)]
+    pub first_unhealthy_s: Option<f64>,
+    /// Largest position uncertainty of the filter (`sqrt(trace P_pp)`), m.
+    #[serde(default)]
+    pub position_sigma_max_m: f64,
+    /// What the sensor faults did.
+    #[serde(default)]
+    pub faults: FaultCounts,
 }
 
 /// One flight's estimator: the sensors' and the filter's state, and the error sums.
@@ -46,6 +59,11 @@ pub(super) struct Running<'a> {
     ticks: usize,
     applied: usize,
     refused: usize,
+    /// Time of the previous tick (for the unhealthy time), s.
+    last_t: Option<f64>,
+    unhealthy_s: f64,
+    first_unhealthy_s: Option<f64>,
+    sigma_max: f64,
 }
 
 impl InLoop {
@@ -73,6 +91,10 @@ impl InLoop {
             ticks: 0,
             applied: 0,
             refused: 0,
+            last_t: None,
+            unhealthy_s: 0.0,
+            first_unhealthy_s: None,
+            sigma_max: 0.0,
         }
     }
 }
@@ -92,6 +114,12 @@ impl Running<'_> {
                 self.refused += 1;
             }
         }
+        self.sigma_max = self.sigma_max.max(self.filter.position_sigma_m());
+        if !self.ekf.is_healthy(&self.filter) {
+            self.unhealthy_s += self.last_t.map_or(0.0, |t0| t - t0);
+            self.first_unhealthy_s.get_or_insert(t);
+        }
+        self.last_t = Some(t);
         // The nominal state is the estimate; its covariance (`Ekf::estimate`) is not needed here.
         let est = self.filter.nominal();
         let e = block(x, idx::EULER);
@@ -119,6 +147,10 @@ impl Running<'_> {
             attitude_max_rad: self.max[1],
             fixes_applied: self.applied,
             fixes_refused: self.refused,
+            unhealthy_s: self.unhealthy_s,
+            first_unhealthy_s: self.first_unhealthy_s,
+            position_sigma_max_m: self.sigma_max,
+            faults: self.sensor_state.fault_counts(),
         }
     }
 }

@@ -40,9 +40,11 @@
 //! the sensor's own config and the times it is sampled.
 
 mod config;
+mod faults;
 mod model;
 
 pub use config::{BaroConfig, GnssConfig, ImuConfig, MagConfig, MocapConfig, SensorsConfig};
+pub use faults::{FaultCounts, FaultWindow, GnssJump, SensorFaults};
 pub use model::{DUE_EPS_S, ImuSigmas, MAX_RATE_HZ, SensorState, Sensors};
 
 use nalgebra::{UnitQuaternion, Vector3};
@@ -61,6 +63,8 @@ pub mod streams {
     pub const BARO: u64 = 4;
     /// Magnetometer.
     pub const MAG: u64 = 5;
+    /// Sensor faults (dropped and glitched motion-capture fixes).
+    pub const FAULTS: u64 = 6;
     /// Reserved for turbulence (the Dryden wind model).
     pub const TURBULENCE: u64 = 16;
 }

@@ -6,7 +6,10 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
 use super::config::{BaroConfig, GnssConfig, MagConfig, MocapConfig, SensorsConfig};
-use super::{BaroFix, GnssFix, ImuDelta, ImuSample, MagFix, Measurement, PoseFix, rng, streams};
+use super::{
+    BaroFix, FaultCounts, GnssFix, ImuDelta, ImuSample, MagFix, Measurement, PoseFix, SensorFaults, rng,
+    streams,
+};
 use crate::error::{DynamicsError, Validator};
 use crate::rotation::rotation_matrix;
 use crate::state::{StateVector, block, idx};
@@ -44,6 +47,7 @@ pub struct Sensors {
     imu_rate_hz: f64,
     imu: ImuSigmas,
     lever_arm: Vector3<f64>,
+    faults: SensorFaults,
 }
 
 impl Sensors {
@@ -130,7 +134,26 @@ impl Sensors {
             accel_bias_step_m_s2: imu.accel_bias_random_walk_m_s3_per_sqrt_hz * dt.sqrt(),
             gyro_bias_step_rad_s: imu.gyro_bias_random_walk_rad_s2_per_sqrt_hz * dt.sqrt(),
         };
-        Ok(Self { config: config.clone(), imu_rate_hz, imu: sigmas, lever_arm: imu.lever_arm_m.into() })
+        Ok(Self {
+            config: config.clone(),
+            imu_rate_hz,
+            imu: sigmas,
+            lever_arm: imu.lever_arm_m.into(),
+            faults: SensorFaults::default(),
+        })
+    }
+
+    /// These sensors with `faults` acting on their fixes ([`SensorFaults`], validated: every bad
+    /// field named with its range).
+    pub fn with_faults(mut self, faults: &SensorFaults) -> Result<Self, DynamicsError> {
+        faults.validate()?;
+        self.faults = faults.clone();
+        Ok(self)
+    }
+
+    /// The faults acting on the fixes.
+    pub fn faults(&self) -> &SensorFaults {
+        &self.faults
     }
 
     /// The validated config.
@@ -194,6 +217,8 @@ impl Sensors {
             gnss_rng: rng(seed, streams::GNSS),
             baro_rng: rng(seed, streams::BARO),
             mag_rng: rng(seed, streams::MAG),
+            fault_rng: rng(seed, streams::FAULTS),
+            fault_counts: FaultCounts::default(),
             accel_bias,
             gyro_bias,
             baro_bias: 0.0,
@@ -283,14 +308,21 @@ impl Sensors {
             let e = block(x, idx::EULER);
             let q_true = UnitQuaternion::from_euler_angles(e.x, e.y, e.z);
             let attitude = q_true * UnitQuaternion::from_scaled_axis(delta);
-            out.push(Measurement::Pose(PoseFix { t, position: p, attitude }));
+            let fix = PoseFix { t, position: p, attitude };
+            if let Some(fix) = self.faults.mocap(&mut st.fault_rng, &mut st.fault_counts, fix) {
+                out.push(Measurement::Pose(fix));
+            }
         }
         if let Some(g) = &self.config.gnss
             && st.gnss_due.take(t, g.rate_hz)
         {
             let p = position + normal3(&mut st.gnss_rng) * g.position_sigma_m;
             let vel = block(x, idx::VEL) + normal3(&mut st.gnss_rng) * g.velocity_sigma_m_s;
-            out.push(Measurement::Gnss(GnssFix { t, position: p, velocity: vel }));
+            if let Some(fix) =
+                self.faults.gnss(&mut st.fault_counts, GnssFix { t, position: p, velocity: vel })
+            {
+                out.push(Measurement::Gnss(fix));
+            }
         }
         if let Some(b) = &self.config.baro
             && st.baro_due.take(t, b.rate_hz)
@@ -316,6 +348,13 @@ impl Sensors {
     }
 }
 
+impl SensorState {
+    /// What the faults have done so far in this flight.
+    pub fn fault_counts(&self) -> FaultCounts {
+        self.fault_counts
+    }
+}
+
 /// What changes during a flight: the generators, the current biases and the next fix times.
 #[derive(Debug, Clone)]
 pub struct SensorState {
@@ -324,6 +363,8 @@ pub struct SensorState {
     gnss_rng: ChaCha8Rng,
     baro_rng: ChaCha8Rng,
     mag_rng: ChaCha8Rng,
+    fault_rng: ChaCha8Rng,
+    fault_counts: FaultCounts,
     accel_bias: Vector3<f64>,
     gyro_bias: Vector3<f64>,
     baro_bias: f64,

@@ -1,0 +1,95 @@
+//! Sensor faults in a flight (#25): a motion-capture occlusion lets the filter's position
+//! uncertainty grow until the health bound trips and recover after it, the innovation gate
+//! refuses glitched fixes (and almost nothing else: the chi-square tail), and faults without the
+//! EKF are refused by name.
+
+use control_pid::AnyController;
+use estimator::EkfConfig;
+use flight::conditions::{Conditions, ConditionsConfig, EstimatorKind};
+use flight::controllers::bundled_controller;
+use flight::trajectory::{Path, TrajectoryConfig};
+use flight::{EstimationErrors, fly_in};
+use quad_dynamics::sensors::{FaultWindow, SensorFaults, SensorsConfig};
+use quad_dynamics::{SimOptions, Vehicle};
+
+fn circle() -> TrajectoryConfig {
+    TrajectoryConfig::Circle {
+        radius_m: 1.0,
+        altitude_m: 1.0,
+        period_s: std::f64::consts::TAU,
+        laps: 1.0,
+        ramp_s: 1.0,
+    }
+}
+
+/// se3-realistic on the circle at 200 Hz, indoor sensors, the EKF matched and changed by `ekf`.
+fn fly(faults: SensorFaults, ekf: impl Fn(&mut EkfConfig), seed: u64) -> EstimationErrors {
+    let vehicle = Vehicle::paper();
+    let opts = SimOptions { tick_hz: 200.0, substep_s: 1e-3, ..SimOptions::default() };
+    let mut ekf_cfg = EkfConfig::matched(&SensorsConfig::indoor(), vehicle.gravity);
+    ekf(&mut ekf_cfg);
+    let cfg =
+        ConditionsConfig { estimator: EstimatorKind::Ekf, ekf: Some(ekf_cfg), faults, ..Default::default() };
+    let conditions = Conditions::new(cfg, &opts, &vehicle).unwrap();
+    let se3 =
+        AnyController::from_toml(bundled_controller("se3-realistic").unwrap(), &vehicle, 1.0 / opts.tick_hz)
+            .unwrap();
+    let flight = fly_in(&se3, &vehicle, &Path::new(&circle()).unwrap(), &opts, &conditions, seed).unwrap();
+    assert!(flight.crash.is_none(), "{:?}", flight.crash);
+    flight.estimation.unwrap()
+}
+
+#[test]
+fn an_occlusion_grows_the_uncertainty_past_the_bound_and_the_filter_recovers() {
+    let occlusion = SensorFaults {
+        mocap_occlusions: vec![FaultWindow { start_s: 3.0, duration_s: 2.0 }],
+        ..SensorFaults::default()
+    };
+    let clean = fly(SensorFaults::default(), |c| c.max_position_sigma_m = Some(0.01), 1);
+    let e = fly(occlusion, |c| c.max_position_sigma_m = Some(0.01), 1);
+    println!("clean: {clean:?}\noccluded: {e:?}");
+    // Indoors with fixes the filter is sure to millimetres and always healthy.
+    assert!(clean.position_sigma_max_m < 0.01 && clean.unhealthy_s == 0.0, "{clean:?}");
+    assert_eq!(e.faults.mocap_occluded, 200, "2 s of 100 Hz fixes");
+    // Dead reckoning on the IMU: the uncertainty passes 1 cm inside the window ...
+    let first = e.first_unhealthy_s.expect("the bound trips");
+    assert!(first > 3.0 && first < 5.0, "{e:?}");
+    // ... and the first fix after it brings it back: unhealthy only inside the window.
+    assert!(e.unhealthy_s > 0.0 && e.unhealthy_s <= 5.0 - first + 0.01, "{e:?}");
+    assert!(e.position_max_m > clean.position_max_m, "{e:?}");
+}
+
+#[test]
+fn the_gate_refuses_the_glitches_and_almost_nothing_else() {
+    let glitches =
+        SensorFaults { mocap_glitch_probability: 0.05, mocap_glitch_m: 0.05, ..SensorFaults::default() };
+    let gated = fly(glitches.clone(), |c| c.innovation_gate_probability = Some(0.9999), 2);
+    let open = fly(glitches, |_| {}, 2);
+    println!("gated: {gated:?}\nopen: {open:?}");
+    let g = gated.faults.mocap_glitched;
+    assert!(g > 20, "{gated:?}");
+    // Every 5 cm glitch is a normalised innovation far beyond the gate (sigma 3.5 mm); of the
+    // other fixes the gate refuses 1e-4 on average (well under 5 of about 800 here).
+    assert!(gated.fixes_refused >= g && gated.fixes_refused - g < 5, "{gated:?}");
+    // Without the gate the glitches are applied and pull the estimate off.
+    assert_eq!(open.fixes_refused, 0);
+    assert!(open.position_rms_m > 1.5 * gated.position_rms_m, "{open:?} against {gated:?}");
+}
+
+#[test]
+fn faults_without_the_filter_are_refused_by_name() {
+    let cfg = ConditionsConfig {
+        faults: SensorFaults { mocap_drop_probability: 0.1, ..SensorFaults::default() },
+        ..Default::default()
+    };
+    let e = Conditions::new(cfg, &SimOptions::default(), &Vehicle::paper()).unwrap_err().to_string();
+    assert!(e.contains("conditions.faults") && e.contains("ekf"), "{e}");
+    // And a bad fault names its field.
+    let cfg = ConditionsConfig {
+        estimator: EstimatorKind::Ekf,
+        faults: SensorFaults { mocap_glitch_probability: -0.1, ..SensorFaults::default() },
+        ..Default::default()
+    };
+    let e = Conditions::new(cfg, &SimOptions::default(), &Vehicle::paper()).unwrap_err().to_string();
+    assert!(e.contains("faults.mocap_glitch_probability") && e.contains("[0, 1]"), "{e}");
+}
