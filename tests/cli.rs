@@ -469,3 +469,20 @@ fn identify_runs_the_protocol_on_the_shipped_nanobench_flights() {
     assert!(at50(3, "body_rate_rad_s") < 0.7 * at50(0, "body_rate_rad_s"));
     assert!(at50(3, "position_m") < 0.16 * at50(0, "position_m"));
 }
+
+#[test]
+fn fly_lands_with_the_failsafe_when_the_position_fix_is_lost() {
+    // configs/faults/mocap-lost.toml: motion capture hidden for good from 2 s, the failsafe on.
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let config = root.join("configs/faults/mocap-lost.toml");
+    let controller = root.join("configs/controllers/se3-realistic.toml");
+    let args = ["fly", "--controller", controller.to_str().unwrap(), "--config", config.to_str().unwrap()];
+    let o = quadpinn(&[&args[..], &["--config-conditions", "--seed", "1"]].concat());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(
+        e.contains("motion capture 1801 occluded") && e.contains("FAILSAFE at") && e.contains("landed at"),
+        "{e}"
+    );
+    assert!(!e.contains("CRASHED"), "{e}");
+}

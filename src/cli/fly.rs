@@ -149,6 +149,31 @@ pub fn main(args: FlyArgs) -> Result<()> {
             e.position_rms_m, e.position_max_m, e.attitude_rms_rad
         );
     }
+    if let Some(e) = &flight.estimation {
+        let f = &e.faults;
+        if f.mocap_occluded + f.mocap_dropped + f.mocap_glitched + f.gnss_lost + f.gnss_jumped > 0 {
+            eprintln!(
+                "sensor faults: motion capture {} occluded, {} dropped, {} glitched; GNSS {} lost, {} jumped; \
+                 the filter refused {} fixes, was unhealthy {:.2} s (largest position sigma {:.3} m)",
+                f.mocap_occluded,
+                f.mocap_dropped,
+                f.mocap_glitched,
+                f.gnss_lost,
+                f.gnss_jumped,
+                e.fixes_refused,
+                e.unhealthy_s,
+                e.position_sigma_max_m
+            );
+        }
+    }
+    if let Some(t) = flight.failsafe_s {
+        match flight.landed_s {
+            Some(l) => eprintln!("FAILSAFE at {t:.3} s (the estimate unhealthy): landed at {l:.3} s"),
+            None => eprintln!(
+                "FAILSAFE at {t:.3} s (the estimate unhealthy): the landing did not touch down softly"
+            ),
+        }
+    }
     if let Some(c) = &flight.crash {
         eprintln!(
             "CRASHED ({:?}) at {:.3} s; the metrics above include the flight after it",

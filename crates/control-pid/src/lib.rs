@@ -39,6 +39,7 @@ pub mod controller;
 pub mod error;
 pub mod flatness;
 pub mod fopid;
+pub mod landing;
 pub mod lqr;
 pub mod pid;
 pub mod riccati;
@@ -51,6 +52,7 @@ pub use controller::{Controller, ControllerKind, LoopController, LoopState, Setp
 pub use error::{ControlError, FieldError};
 pub use flatness::{FlatModel, FlatOutput, FlatState, flat_state};
 pub use fopid::{FoPid, FoPidConfig, FoPidState};
+pub use landing::{Landing, LandingConfig};
 pub use lqr::{Lqr, LqrState, RawLqr};
 pub use pid::{AntiWindup, Pid, PidConfig, PidState};
 pub use saturation::{Allocation, mix_prioritised};

@@ -117,6 +117,37 @@ pub struct ConditionsConfig {
     /// GNSS outages and jumps; `quad_dynamics::sensors::SensorFaults`): only with
     /// `estimator = "ekf"`.
     pub faults: SensorFaults,
+    /// A failsafe around the controller: when the estimate turns unhealthy (its position
+    /// uncertainty above the bound) the flight lands (`control_pid::Landing`). Only with
+    /// `estimator = "ekf"`.
+    pub failsafe: Option<FailsafeConfig>,
+}
+
+/// The failsafe (`[conditions.failsafe]`, every field optional): once the filter's position
+/// uncertainty `sqrt(trace P_pp)` passes `max_position_sigma_m` (which becomes the EKF's health
+/// bound), the controller is set aside for good and the vehicle lands: level, heading held,
+/// descending at the landing's rate. The flight ends landed at the first tick on the ground
+/// (world z at or below the crash limits' ground plus 5 cm) if it comes down slower than
+/// `max_touchdown_speed_m_s`, crashed otherwise.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FailsafeConfig {
+    /// The health bound, m (default 0.05).
+    pub max_position_sigma_m: f64,
+    /// The fastest touchdown that is a landing, m/s (default 1).
+    pub max_touchdown_speed_m_s: f64,
+    /// The landing (`[conditions.failsafe.landing]`).
+    pub landing: control_pid::LandingConfig,
+}
+
+impl Default for FailsafeConfig {
+    fn default() -> Self {
+        Self {
+            max_position_sigma_m: 0.05,
+            max_touchdown_speed_m_s: 1.0,
+            landing: control_pid::LandingConfig::default(),
+        }
+    }
 }
 
 /// A `[conditions]` value out of range.
@@ -131,6 +162,9 @@ pub enum ConditionsError {
     /// The filter's settings are invalid.
     #[error("conditions.ekf: {0}")]
     Estimator(#[from] estimator::EstimatorError),
+    /// The failsafe's landing is invalid.
+    #[error("conditions: {0}")]
+    Failsafe(#[from] control_pid::ControlError),
 }
 
 /// The estimator of a flight with its sensors.
@@ -140,6 +174,9 @@ pub struct InLoop {
     pub sensors: Sensors,
     /// The filter.
     pub ekf: Ekf,
+    /// The failsafe's landing (built for the nominal vehicle, as the controllers are) and its
+    /// touchdown limit, m/s.
+    pub failsafe: Option<(control_pid::Landing, f64)>,
 }
 
 /// Validated conditions: everything of a flight but its seed. The default is the ideal world.
@@ -266,6 +303,24 @@ impl Conditions {
                     .to_string(),
             ));
         }
+        if config.estimator == EstimatorKind::Truth && config.failsafe.is_some() {
+            errors.push((
+                "conditions.failsafe".to_string(),
+                "set".to_string(),
+                "no failsafe with estimator = \"truth\": it acts on the EKF's health (estimator = \"ekf\")"
+                    .to_string(),
+            ));
+        }
+        if let Some(f) = &config.failsafe {
+            for (name, v) in [
+                ("conditions.failsafe.max_position_sigma_m", f.max_position_sigma_m),
+                ("conditions.failsafe.max_touchdown_speed_m_s", f.max_touchdown_speed_m_s),
+            ] {
+                if !(v.is_finite() && v > 0.0) {
+                    errors.push((name.to_string(), v.to_string(), "a finite number > 0".to_string()));
+                }
+            }
+        }
         if !errors.is_empty() {
             return Err(ConditionsError::Invalid(errors));
         }
@@ -278,9 +333,16 @@ impl Conditions {
             EstimatorKind::Ekf => {
                 let models = config.sensor_models();
                 let sensors = Sensors::new(&models, sim.tick_hz)?.with_faults(&config.faults)?;
-                let ekf_cfg =
+                let mut ekf_cfg =
                     config.ekf.clone().unwrap_or_else(|| EkfConfig::matched(&models, nominal.gravity));
-                Some(InLoop { sensors, ekf: Ekf::new(ekf_cfg)? })
+                let failsafe = match &config.failsafe {
+                    Some(f) => {
+                        ekf_cfg.max_position_sigma_m = Some(f.max_position_sigma_m);
+                        Some((control_pid::Landing::new(&f.landing, nominal)?, f.max_touchdown_speed_m_s))
+                    }
+                    None => None,
+                };
+                Some(InLoop { sensors, ekf: Ekf::new(ekf_cfg)?, failsafe })
             }
         };
         Ok(Self { config, in_loop, crash: CrashLimits::default() })

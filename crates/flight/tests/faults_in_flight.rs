@@ -93,3 +93,54 @@ fn faults_without_the_filter_are_refused_by_name() {
     let e = Conditions::new(cfg, &SimOptions::default(), &Vehicle::paper()).unwrap_err().to_string();
     assert!(e.contains("faults.mocap_glitch_probability") && e.contains("[0, 1]"), "{e}");
 }
+
+/// se3-realistic hovering 20 s at 1 m indoors, motion capture lost for good at 2 s, with or
+/// without the failsafe.
+fn lost_fix(failsafe: Option<flight::conditions::FailsafeConfig>, seed: u64) -> flight::Flight {
+    let vehicle = Vehicle::paper();
+    let opts = SimOptions { tick_hz: 200.0, substep_s: 1e-3, ..SimOptions::default() };
+    let faults = SensorFaults {
+        mocap_occlusions: vec![FaultWindow { start_s: 2.0, duration_s: 1e3 }],
+        ..SensorFaults::default()
+    };
+    let cfg = ConditionsConfig { estimator: EstimatorKind::Ekf, faults, failsafe, ..Default::default() };
+    let conditions = Conditions::new(cfg, &opts, &vehicle).unwrap();
+    let se3 =
+        AnyController::from_toml(bundled_controller("se3-realistic").unwrap(), &vehicle, 1.0 / opts.tick_hz)
+            .unwrap();
+    let hover = TrajectoryConfig::Hover { position_m: [0.0, 0.0, 1.0], duration_s: 20.0 };
+    fly_in(&se3, &vehicle, &Path::new(&hover).unwrap(), &opts, &conditions, seed).unwrap()
+}
+
+#[test]
+fn with_the_failsafe_a_lost_position_fix_is_a_landing() {
+    let fs = flight::conditions::FailsafeConfig::default();
+    for seed in [1, 2, 3] {
+        let f = lost_fix(Some(fs.clone()), seed);
+        let e = f.estimation.unwrap();
+        let (t0, t1) = (f.failsafe_s.expect("the failsafe takes over"), f.landed_s.expect("and lands"));
+        println!(
+            "seed {seed}: failsafe at {t0:.2} s, landed at {t1:.2} s, sigma max {:.3} m",
+            e.position_sigma_max_m
+        );
+        assert!(f.crash.is_none(), "{:?}", f.crash);
+        // The bound (5 cm) trips some time after the fixes stop, never before.
+        assert!(t0 > 2.0 && t0 < 10.0, "{t0}");
+        // It descends 1 m at about 0.5 m/s (the vertical velocity is dead-reckoned too).
+        assert!(t1 - t0 > 1.2 && t1 - t0 < 4.0, "{t0} -> {t1}");
+        let s = f.record.samples.iter().find(|s| s.t == t1).unwrap();
+        let (vz, roll, pitch) = (s.state[3 + 2], s.state[6], s.state[7]);
+        assert!(
+            vz.abs() < fs.max_touchdown_speed_m_s && roll.abs() < 0.1 && pitch.abs() < 0.1,
+            "{:?}",
+            s.state
+        );
+    }
+    // The failsafe is off unless asked for: without it the same flight flies on on dead
+    // reckoning until the estimate is metres off and the vehicle with it (14 s, 5 m off).
+    let without = lost_fix(None, 1);
+    assert!(without.failsafe_s.is_none() && without.landed_s.is_none());
+    let e = without.estimation.unwrap();
+    println!("without: crash {:?}, estimate position max {:.3} m", without.crash, e.position_max_m);
+    assert!(without.crash.is_some(), "{:?}", without.crash);
+}

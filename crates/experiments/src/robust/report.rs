@@ -3,8 +3,8 @@
 //! rotor energy, and the ratio to the same controller's flight in the reference condition (the
 //! study's first); the sweeps as figures.
 //!
-//! Statistics are over the flights that did not crash; crashed flights are counted, never
-//! averaged. The interval is Student's: `mean +- t(0.975, n-1) s / sqrt(n)`.
+//! Statistics are over the flights that tracked to the end; crashed flights and flights the
+//! failsafe landed are counted, never averaged. The interval is Student's: `mean +- t(0.975, n-1) s / sqrt(n)`.
 
 use plotters::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -67,6 +67,10 @@ pub struct Cell {
     pub flights: usize,
     /// Of which crashed.
     pub crashed: usize,
+    /// Of which the failsafe landed (neither crashed nor in the statistics, which are over the
+    /// flights that tracked to the end).
+    #[serde(default)]
+    pub landed: usize,
     /// Mean of the x, y, z MAEs, m.
     pub position_mae_m: Stat,
     /// Mean of the roll, pitch, yaw MAEs, rad.
@@ -140,7 +144,8 @@ pub fn build(
                 condition: cond.clone(),
                 controller: controller_name(ctl),
                 flights: recs.len(),
-                crashed: recs.len() - ok.len(),
+                crashed: recs.iter().filter(|r| r.outcome == FlightOutcome::Crashed).count(),
+                landed: recs.iter().filter(|r| r.outcome == FlightOutcome::Landed).count(),
                 position_mae_m: Stat::of(&metric(&|r| m(r).position_mae())),
                 attitude_mae_rad: Stat::of(&metric(&|r| m(r).attitude_mae())),
                 max_position_error_m: metric(&|r| m(r).max_position_axis_error())
@@ -216,11 +221,12 @@ impl Report {
         s += "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n";
         for c in &self.cells {
             s += &format!(
-                "| {} | {} | {}/{} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
+                "| {} | {} | {}/{}{} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
                 c.condition,
                 c.controller,
                 c.crashed,
                 c.flights,
+                if c.landed > 0 { format!(" (landed {})", c.landed) } else { String::new() },
                 pm(&c.position_mae_m, 100.0, 3),
                 pm(&c.attitude_mae_rad, 1000.0, 2),
                 if c.max_position_error_m.is_nan() {
@@ -242,12 +248,12 @@ impl Report {
     /// The cells as CSV (SI units).
     pub fn csv(&self) -> String {
         let mut s = String::from(
-            "condition,controller,flights,crashed,position_mae_m,position_mae_ci95_m,attitude_mae_rad,attitude_mae_ci95_rad,max_position_error_m,energy_j,energy_ci95_j,max_rotor_speed_rad_s,saturated_s,estimate_position_rms_m,position_vs_reference,attitude_vs_reference\n",
+            "condition,controller,flights,crashed,position_mae_m,position_mae_ci95_m,attitude_mae_rad,attitude_mae_ci95_rad,max_position_error_m,energy_j,energy_ci95_j,max_rotor_speed_rad_s,saturated_s,estimate_position_rms_m,position_vs_reference,attitude_vs_reference,landed\n",
         );
         let opt = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v:?}"));
         for c in &self.cells {
             s += &format!(
-                "\"{}\",\"{}\",{},{},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{},{},{}\n",
+                "\"{}\",\"{}\",{},{},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{},{},{},{}\n",
                 c.condition,
                 c.controller,
                 c.flights,
@@ -264,6 +270,7 @@ impl Report {
                 opt(c.estimate_position_rms_m.map(|e| e.mean)),
                 opt(c.position_vs_reference),
                 opt(c.attitude_vs_reference),
+                c.landed,
             );
         }
         s

@@ -91,7 +91,11 @@ impl Study {
         Ok(Some(match flight {
             Ok(f) => {
                 let crash = f.crash;
-                let outcome = if crash.is_some() { FlightOutcome::Crashed } else { FlightOutcome::Ok };
+                let outcome = match (crash, f.landed_s) {
+                    (Some(_), _) => FlightOutcome::Crashed,
+                    (None, Some(_)) => FlightOutcome::Landed,
+                    (None, None) => FlightOutcome::Ok,
+                };
                 rec(outcome, crash, Some(f.metrics), f.estimation)
             }
             Err(DynamicsError::NonFinite { t_s, .. }) => {

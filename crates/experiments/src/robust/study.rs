@@ -68,6 +68,8 @@ pub enum FlightOutcome {
     Ok,
     /// A crash limit was broken (see the record's `crash`).
     Crashed,
+    /// The failsafe took over and landed (`[conditions.failsafe]`; see `flight::Flight::landed_s`).
+    Landed,
 }
 
 /// The record of one flight (`flights/ID.json`).

@@ -136,6 +136,11 @@ impl Running<'_> {
         self.filter.state_vector()
     }
 
+    /// Whether the filter's estimate is healthy now (`estimator::Ekf::is_healthy`).
+    pub(super) fn is_healthy(&self) -> bool {
+        self.ekf.is_healthy(&self.filter)
+    }
+
     /// The error summary of the flight so far.
     pub(super) fn errors(&self) -> EstimationErrors {
         let n = self.ticks.max(1) as f64;

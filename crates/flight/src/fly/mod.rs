@@ -128,7 +128,16 @@ pub struct Flight {
     pub crash: Option<Crash>,
     /// How far the estimate the controller flew on was from the truth (`None`: it read the truth).
     pub estimation: Option<EstimationErrors>,
+    /// When the failsafe took over (the estimate turned unhealthy), s; `None`: it did not (or
+    /// there is none).
+    pub failsafe_s: Option<f64>,
+    /// When the failsafe's landing touched down slower than its limit, s: the flight ended
+    /// landed (then `crash` is `None` unless a limit broke before).
+    pub landed_s: Option<f64>,
 }
+
+/// Height above the crash limits' ground at which a failsafe landing has touched down, m.
+pub const TOUCHDOWN_HEIGHT_M: f64 = 0.05;
 
 /// The desired (x, y, z, roll, pitch, yaw) of a path at `t`: the reference position and the
 /// flatness attitude with the vehicle's drag model.
@@ -251,13 +260,26 @@ fn fly_loop<S: FnMut(f64, &StateVector) -> CascadeCommand>(
     let mut step = start(&x0);
     let mut clipped_ticks = 0;
     let mut estimator = conditions.in_loop.as_ref().map(|l| l.start(seed, &x0, plant.vehicle().gravity));
+    let failsafe = conditions.in_loop.as_ref().and_then(|l| l.failsafe.as_ref());
+    // Once the failsafe takes over it keeps the flight: the time and the heading it holds.
+    let mut taken_over: Option<(f64, f64)> = None;
     let record = simulate_observed(&plant, &Rk4, &wind, &x0, &opts, |tick| {
         let cmd = match &mut estimator {
             None => step(tick.t, tick.state),
-            Some(e) => step(tick.t, &e.tick(tick)),
+            Some(e) => {
+                let est = e.tick(tick);
+                if let Some((landing, _)) = failsafe {
+                    if taken_over.is_none() && !e.is_healthy() {
+                        taken_over = Some((tick.t, est[idx::EULER + 2]));
+                    }
+                    if let Some((_, yaw)) = taken_over {
+                        return finish(landing.command(&est, yaw), &mut clipped_ticks);
+                    }
+                }
+                step(tick.t, &est)
+            }
         };
-        clipped_ticks += usize::from(cmd.clipped);
-        cmd.rotor_speeds
+        finish(cmd, &mut clipped_ticks)
     })?;
     let model = FlatModel::of(vehicle);
     let desired: Vec<[f64; 6]> = record.samples.iter().map(|s| desired_at(&model, path, s.t)).collect();
@@ -274,9 +296,29 @@ fn fly_loop<S: FnMut(f64, &StateVector) -> CascadeCommand>(
     let dt = 1.0 / opts.tick_hz;
     let mut metrics = Metrics::from_errors(&errors, dt);
     metrics.rotors = RotorUse::of(&record.samples, plant.vehicle(), dt, clipped_ticks);
-    let crash = conditions.crash.first_crash(&record, &errors);
+    let mut crash = conditions.crash.first_crash(&record, &errors);
+    let failsafe_s = taken_over.map(|(t, _)| t);
+    let mut landed_s = None;
+    if let (Some(t0), Some((_, max_speed))) = (failsafe_s, failsafe) {
+        let ground = conditions.crash.ground_z_m + TOUCHDOWN_HEIGHT_M;
+        let touchdown = record.samples.iter().find(|s| s.t >= t0 && s.state[idx::POS + 2] <= ground);
+        if let Some(s) = touchdown
+            && s.state[idx::VEL + 2].abs() <= *max_speed
+            && crash.is_none_or(|c| c.t_s >= s.t)
+        {
+            // What the plant does after touchdown (it has no ground) is not part of the flight.
+            landed_s = Some(s.t);
+            crash = None;
+        }
+    }
     let estimation = estimator.map(|e| e.errors());
-    Ok(Flight { record, desired, errors, clipped_ticks, metrics, crash, estimation })
+    Ok(Flight { record, desired, errors, clipped_ticks, metrics, crash, estimation, failsafe_s, landed_s })
+}
+
+/// A tick's command to the plant, counting the clipped ticks.
+fn finish(cmd: CascadeCommand, clipped_ticks: &mut usize) -> [f64; 4] {
+    *clipped_ticks += usize::from(cmd.clipped);
+    cmd.rotor_speeds
 }
 
 /// Whether a flight is "clean": no rotor clipping and bounded errors (position within `max_pos_m`).
