@@ -32,15 +32,17 @@ def short(name):
 
 
 def cell_text(c):
-    n, k = c["flights"], c["crashed"]
+    n, k, landed = c["flights"], c["crashed"], c.get("landed", 0)
     if k == n:
         return f"crash {n}"
+    if k + landed == n:
+        return f"landed {landed}" + (f", crash {k}" if k else "")
     p = c["position_mae_m"]
     text = f"{100 * p['mean']:.3f}"
     if p["ci95"] > 1e-12:
         text += f" ± {100 * p['ci95']:.3f}"
-    if k:
-        text += f" (crash {k})"
+    if k or landed:
+        text += " (" + ", ".join(x for x in [f"crash {k}" if k else "", f"landed {landed}" if landed else ""] if x) + ")"
     return text
 
 
@@ -62,6 +64,16 @@ def main(path):
         print("| --- |" + " --- |" * len(ctrls))
         for cond, label in CONDITIONS.items():
             print(f"| {label} | " + " | ".join(cell_text(cells[(cond, c)]) for c in ctrls) + " |")
+        print()
+
+    faults = [c for c in d["conditions"] if c not in CONDITIONS and "=" not in c]
+    if faults:
+        ctrls_all = d["controllers"]
+        print("Faults (position MAE in cm over the flights that tracked to the end; crashed and landed counted):\n")
+        print("| condition | " + " | ".join(short(c) for c in ctrls_all) + " |")
+        print("| --- |" + " --- |" * len(ctrls_all))
+        for cond in faults:
+            print(f"| {cond} | " + " | ".join(cell_text(cells[(cond, c)]) for c in ctrls_all) + " |")
         print()
 
     print("Attitude MAE (mrad), '-' where every flight crashed:\n")

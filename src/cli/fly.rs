@@ -145,8 +145,8 @@ pub fn main(args: FlyArgs) -> Result<()> {
     );
     if let Some(e) = &flight.estimation {
         eprintln!(
-            "estimate (what the controller flew on) against the truth: position RMS {:.3e} m (max {:.3e}), attitude RMS {:.3e} rad",
-            e.position_rms_m, e.position_max_m, e.attitude_rms_rad
+            "estimate (what the controller flew on) against the truth: position RMS {:.3e} m (max {:.3e}), attitude RMS {:.3e} rad; fixes applied {}, refused {}",
+            e.position_rms_m, e.position_max_m, e.attitude_rms_rad, e.fixes_applied, e.fixes_refused
         );
     }
     if let Some(e) = &flight.estimation {
@@ -154,13 +154,12 @@ pub fn main(args: FlyArgs) -> Result<()> {
         if f.mocap_occluded + f.mocap_dropped + f.mocap_glitched + f.gnss_lost + f.gnss_jumped > 0 {
             eprintln!(
                 "sensor faults: motion capture {} occluded, {} dropped, {} glitched; GNSS {} lost, {} jumped; \
-                 the filter refused {} fixes, was unhealthy {:.2} s (largest position sigma {:.3} m)",
+                 the filter was unhealthy {:.2} s (largest position sigma {:.3} m)",
                 f.mocap_occluded,
                 f.mocap_dropped,
                 f.mocap_glitched,
                 f.gnss_lost,
                 f.gnss_jumped,
-                e.fixes_refused,
                 e.unhealthy_s,
                 e.position_sigma_max_m
             );

@@ -128,7 +128,8 @@ pub struct ConditionsConfig {
 /// bound), the controller is set aside for good and the vehicle lands: level, heading held,
 /// descending at the landing's rate. The flight ends landed at the first tick on the ground
 /// (world z at or below the crash limits' ground plus 5 cm) if it comes down slower than
-/// `max_touchdown_speed_m_s`, crashed otherwise.
+/// `max_touchdown_speed_m_s`, crashed otherwise. From the take-over on, the distance to the
+/// reference is no crash limit (the landing abandons it); the tilt limit still is.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct FailsafeConfig {

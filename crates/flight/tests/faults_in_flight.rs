@@ -144,3 +144,32 @@ fn with_the_failsafe_a_lost_position_fix_is_a_landing() {
     println!("without: crash {:?}, estimate position max {:.3} m", without.crash, e.position_max_m);
     assert!(without.crash.is_some(), "{:?}", without.crash);
 }
+
+#[test]
+fn the_gate_refuses_clean_fixes_at_the_rate_of_its_chi_square_tail() {
+    // Hovering 100 s indoors (10,001 motion-capture fixes a flight), the gate at p = 0.99: a
+    // consistent filter refuses 1 % of the clean fixes, within the binomial spread.
+    let vehicle = Vehicle::paper();
+    let opts = SimOptions { tick_hz: 200.0, substep_s: 1e-3, ..SimOptions::default() };
+    let mut ekf = EkfConfig::matched(&SensorsConfig::indoor(), vehicle.gravity);
+    ekf.innovation_gate_probability = Some(0.99);
+    let cfg = ConditionsConfig { estimator: EstimatorKind::Ekf, ekf: Some(ekf), ..Default::default() };
+    let conditions = Conditions::new(cfg, &opts, &vehicle).unwrap();
+    let se3 =
+        AnyController::from_toml(bundled_controller("se3-realistic").unwrap(), &vehicle, 1.0 / opts.tick_hz)
+            .unwrap();
+    let hover =
+        Path::new(&TrajectoryConfig::Hover { position_m: [0.0, 0.0, 1.0], duration_s: 100.0 }).unwrap();
+    let (mut refused, mut total) = (0usize, 0usize);
+    for seed in [1, 2, 3] {
+        let e = fly_in(&se3, &vehicle, &hover, &opts, &conditions, seed).unwrap().estimation.unwrap();
+        refused += e.fixes_refused;
+        total += e.fixes_applied + e.fixes_refused;
+    }
+    let (n, p) = (total as f64, 0.01);
+    println!("refused {refused} of {total}");
+    assert!(
+        (refused as f64 - n * p).abs() < 4.0 * (n * p * (1.0 - p)).sqrt(),
+        "refused {refused} of {total}"
+    );
+}

@@ -296,8 +296,21 @@ fn fly_loop<S: FnMut(f64, &StateVector) -> CascadeCommand>(
     let dt = 1.0 / opts.tick_hz;
     let mut metrics = Metrics::from_errors(&errors, dt);
     metrics.rotors = RotorUse::of(&record.samples, plant.vehicle(), dt, clipped_ticks);
-    let mut crash = conditions.crash.first_crash(&record, &errors);
     let failsafe_s = taken_over.map(|(t, _)| t);
+    // A landing abandons the reference: from the take-over on, the distance to it is no crash
+    // limit (ground contact is judged by the touchdown below, the tilt as always).
+    let judged: std::borrow::Cow<'_, [[f64; 6]]> = match failsafe_s {
+        None => std::borrow::Cow::Borrowed(&errors),
+        Some(t0) => std::borrow::Cow::Owned(
+            record
+                .samples
+                .iter()
+                .zip(&errors)
+                .map(|(s, e)| if s.t >= t0 { [0.0, 0.0, 0.0, e[3], e[4], e[5]] } else { *e })
+                .collect(),
+        ),
+    };
+    let mut crash = conditions.crash.first_crash(&record, &judged);
     let mut landed_s = None;
     if let (Some(t0), Some((_, max_speed))) = (failsafe_s, failsafe) {
         let ground = conditions.crash.ground_z_m + TOUCHDOWN_HEIGHT_M;
