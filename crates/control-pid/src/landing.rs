@@ -8,7 +8,7 @@
 //!
 //! ```text
 //! a_z   = k_v (-v_descent - v_z)                         (vertical velocity loop, 1/s)
-//! T     = m (g + a_z) / (cos roll cos pitch)              (clamped to [0.2, 1.8] m g)
+//! T     = m (g + a_z) / max(cos roll cos pitch, 0.5)      (clamped to [0.2, 1.8] m g)
 //! tau   = J (-w_n^2 e - 2 zeta w_n omega),  e = (roll, pitch, wrap(yaw - yaw_hold))
 //! ```
 //!

@@ -398,9 +398,14 @@ impl Estimator for Ekf {
         let dt = imu.t - st.t;
         if dt > 0.0 {
             let g = self.config.gravity_m_s2;
+            // The deltas cover their own interval: used when it is the filter's step (to
+            // rounding); a sample whose deltas cover another interval (a skipped sample, a filter
+            // started elsewhere) is held as a sample without deltas is.
             let (next, f) = match &imu.delta {
-                Some(d) => mechanise_delta_linearised(&st.nominal, &ImuDelta { dt, ..*d }, g),
-                None => {
+                Some(d) if (d.dt - dt).abs() <= 1e-9 * dt.max(1.0) => {
+                    mechanise_delta_linearised(&st.nominal, &ImuDelta { dt, ..*d }, g)
+                }
+                _ => {
                     let u = ImuInput { specific_force: held.specific_force, angular_rate: held.angular_rate };
                     mechanise_linearised(&st.nominal, &u, dt, g)
                 }

@@ -249,8 +249,8 @@ pub fn mechanise_delta_linearised(x: &Nominal, d: &ImuDelta, gravity: f64) -> (N
 /// with `dv` the bias-corrected velocity increment and `phi` the rotation of the step: for a held
 /// sample `dv = (f - b_a) dt`, `phi = omega dt` and `M = I / 2`; for a delta sample `M =
 /// Gamma_2(phi) Gamma_1(phi)^-1` ([`mechanise_delta`]; its dependence on the gyro bias, a term
-/// `F_p,bg = R [dv]x dt^2 / 12` to first order in `phi`, below 1e-7 at the project's rates, is
-/// left out). These 3 x 3 matrices and `dt` carry all of it.
+/// `F_p,bg = -R [dv]x dt^2 / 12` to first order in `phi`, about 1e-7 at 200 Hz and 8e-7 at
+/// 100 Hz, is left out). These 3 x 3 matrices and `dt` carry all of it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StepJacobian {
     /// Step, s.

@@ -50,12 +50,15 @@ fn predict_and_correct_allocate_nothing() {
     let mut accepted = 0;
     for k in 0..1000 {
         let t = k as f64 * 0.005;
-        let imu = ImuSample {
-            t,
-            specific_force: Vector3::new(0.1, -0.1, 9.81),
-            angular_rate: Vector3::new(0.01, 0.02, 0.1),
-            delta: None,
-        };
+        let (specific_force, angular_rate) = (Vector3::new(0.1, -0.1, 9.81), Vector3::new(0.01, 0.02, 0.1));
+        // Every other sample with the IMU's deltas (what simulated flights give), the others
+        // held: both predictions.
+        let delta = (k % 2 == 1).then(|| quad_dynamics::sensors::ImuDelta {
+            dt: 0.005,
+            angle: angular_rate * 0.005,
+            velocity: specific_force * 0.005,
+        });
+        let imu = ImuSample { t, specific_force, angular_rate, delta };
         ekf.predict(&mut st, &imu);
         let c = ekf.correct(&mut st, &fixes[k % 3]);
         accepted += usize::from(c.is_accepted());

@@ -128,8 +128,10 @@ pub struct ConditionsConfig {
 /// bound), the controller is set aside for good and the vehicle lands: level, heading held,
 /// descending at the landing's rate. The flight ends landed at the first tick on the ground
 /// (world z at or below the crash limits' ground plus 5 cm) if it comes down slower than
-/// `max_touchdown_speed_m_s`, crashed otherwise. From the take-over on, the distance to the
-/// reference is no crash limit (the landing abandons it); the tilt limit still is.
+/// `max_touchdown_speed_m_s` (its metrics end there), and crashed on the ground otherwise. From the
+/// take-over on, the distance to the reference is no crash limit (the landing abandons it); the
+/// tilt limit still is. The failsafe arms at the first healthy tick (the filter's prior is no lost
+/// fix), so a bound the sensors never meet leaves it disarmed.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct FailsafeConfig {
@@ -313,6 +315,18 @@ impl Conditions {
             ));
         }
         if let Some(f) = &config.failsafe {
+            if let Some(b) = config.ekf.as_ref().and_then(|e| e.max_position_sigma_m)
+                && b != f.max_position_sigma_m
+            {
+                errors.push((
+                    "conditions.ekf.max_position_sigma_m".to_string(),
+                    b.to_string(),
+                    format!(
+                        "absent or the failsafe's bound ({}): the failsafe sets the filter's health bound",
+                        f.max_position_sigma_m
+                    ),
+                ));
+            }
             for (name, v) in [
                 ("conditions.failsafe.max_position_sigma_m", f.max_position_sigma_m),
                 ("conditions.failsafe.max_touchdown_speed_m_s", f.max_touchdown_speed_m_s),

@@ -173,3 +173,36 @@ fn the_gate_refuses_clean_fixes_at_the_rate_of_its_chi_square_tail() {
         "refused {refused} of {total}"
     );
 }
+
+#[test]
+fn the_failsafe_arms_at_the_first_healthy_tick_and_owns_the_health_bound() {
+    // No fix for the first 0.5 s: the filter's prior (1 m per axis) is above any bound, but that
+    // is no lost fix: the failsafe arms with the first healthy tick and never takes over.
+    let vehicle = Vehicle::paper();
+    let opts = SimOptions { tick_hz: 200.0, substep_s: 1e-3, ..SimOptions::default() };
+    let faults = SensorFaults {
+        mocap_occlusions: vec![FaultWindow { start_s: 0.0, duration_s: 0.5 }],
+        ..SensorFaults::default()
+    };
+    let failsafe = Some(flight::conditions::FailsafeConfig::default());
+    let cfg = ConditionsConfig {
+        estimator: EstimatorKind::Ekf,
+        faults,
+        failsafe: failsafe.clone(),
+        ..Default::default()
+    };
+    let conditions = Conditions::new(cfg, &opts, &vehicle).unwrap();
+    let se3 =
+        AnyController::from_toml(bundled_controller("se3-realistic").unwrap(), &vehicle, 1.0 / opts.tick_hz)
+            .unwrap();
+    let f = fly_in(&se3, &vehicle, &Path::new(&circle()).unwrap(), &opts, &conditions, 1).unwrap();
+    assert!(f.failsafe_s.is_none() && f.crash.is_none(), "{:?} {:?}", f.failsafe_s, f.crash);
+    assert!(f.estimation.unwrap().first_unhealthy_s == Some(0.0));
+    // A health bound of the filter's own that differs from the failsafe's is refused by name.
+    let mut ekf = EkfConfig::matched(&SensorsConfig::indoor(), vehicle.gravity);
+    ekf.max_position_sigma_m = Some(0.2);
+    let cfg =
+        ConditionsConfig { estimator: EstimatorKind::Ekf, ekf: Some(ekf), failsafe, ..Default::default() };
+    let e = Conditions::new(cfg, &opts, &vehicle).unwrap_err().to_string();
+    assert!(e.contains("conditions.ekf.max_position_sigma_m"), "{e}");
+}

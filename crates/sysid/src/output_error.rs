@@ -132,7 +132,8 @@ impl OutputError {
 
 /// Fits the per-axis rotational models by output-error least squares over the protocol's windows
 /// of `train` (see the module docs), with `base`'s thrust map and motor lag for the inputs.
-/// `None` when the training flights have no window.
+/// `None` when the training flights have no window (with `opts.max_delay_steps` of history) or
+/// the damping grid is empty.
 pub fn fit_output_error(
     base: &Identified,
     train: &[Signals],
@@ -148,7 +149,12 @@ pub fn fit_output_error(
         .iter()
         .map(|sig| {
             let thrusts = filtered_thrusts(base, &sig.pwm, &sig.vbat_v, sig.dt_s);
-            let starts: Vec<usize> = start_points(sig).into_iter().step_by(opts.stride.max(1)).collect();
+            // The same windows for every delay: those with the longest delay's history.
+            let starts: Vec<usize> = start_points(sig)
+                .into_iter()
+                .filter(|&k| k >= opts.max_delay_steps)
+                .step_by(opts.stride.max(1))
+                .collect();
             Flight {
                 u: thrusts.iter().map(|t| inputs(t, base.arm_length_m)).collect(),
                 w: sig.body_rate_rad_s.clone(),
@@ -157,7 +163,7 @@ pub fn fit_output_error(
             }
         })
         .collect();
-    if flights.iter().all(|f| f.starts.is_empty()) {
+    if flights.iter().all(|f| f.starts.is_empty()) || opts.damping_grid_1_s.is_empty() {
         return None;
     }
     let axes = std::array::from_fn(|axis| {
@@ -170,9 +176,6 @@ pub fn fit_output_error(
                 for f in &flights {
                     let a = 1.0 - c * f.dt;
                     for &k in &f.starts {
-                        if k < d {
-                            continue;
-                        }
                         let (mut base_w, mut phi_g, mut phi_b) = (f.w[k][axis], 0.0, 0.0);
                         for j in 0..STEPS {
                             base_w *= a;

@@ -71,6 +71,9 @@ pub struct Cell {
     /// flights that tracked to the end).
     #[serde(default)]
     pub landed: usize,
+    /// Of which the failsafe took over but the flight ended before touchdown.
+    #[serde(default)]
+    pub failsafe_airborne: usize,
     /// Mean of the x, y, z MAEs, m.
     pub position_mae_m: Stat,
     /// Mean of the roll, pitch, yaw MAEs, rad.
@@ -146,6 +149,10 @@ pub fn build(
                 flights: recs.len(),
                 crashed: recs.iter().filter(|r| r.outcome == FlightOutcome::Crashed).count(),
                 landed: recs.iter().filter(|r| r.outcome == FlightOutcome::Landed).count(),
+                failsafe_airborne: recs
+                    .iter()
+                    .filter(|r| r.outcome == FlightOutcome::FailsafeAirborne)
+                    .count(),
                 position_mae_m: Stat::of(&metric(&|r| m(r).position_mae())),
                 attitude_mae_rad: Stat::of(&metric(&|r| m(r).attitude_mae())),
                 max_position_error_m: metric(&|r| m(r).max_position_axis_error())
@@ -226,7 +233,11 @@ impl Report {
                 c.controller,
                 c.crashed,
                 c.flights,
-                if c.landed > 0 { format!(" (landed {})", c.landed) } else { String::new() },
+                match (c.landed, c.failsafe_airborne) {
+                    (0, 0) => String::new(),
+                    (l, 0) => format!(" (landed {l})"),
+                    (l, a) => format!(" (landed {l}, failsafe airborne at the end {a})"),
+                },
                 pm(&c.position_mae_m, 100.0, 3),
                 pm(&c.attitude_mae_rad, 1000.0, 2),
                 if c.max_position_error_m.is_nan() {

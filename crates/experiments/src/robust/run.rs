@@ -91,10 +91,11 @@ impl Study {
         Ok(Some(match flight {
             Ok(f) => {
                 let crash = f.crash;
-                let outcome = match (crash, f.landed_s) {
-                    (Some(_), _) => FlightOutcome::Crashed,
-                    (None, Some(_)) => FlightOutcome::Landed,
-                    (None, None) => FlightOutcome::Ok,
+                let outcome = match (crash, f.landed_s, f.failsafe_s) {
+                    (Some(_), ..) => FlightOutcome::Crashed,
+                    (None, Some(_), _) => FlightOutcome::Landed,
+                    (None, None, Some(_)) => FlightOutcome::FailsafeAirborne,
+                    (None, None, None) => FlightOutcome::Ok,
                 };
                 rec(outcome, crash, Some(f.metrics), f.estimation)
             }

@@ -70,6 +70,8 @@ pub enum FlightOutcome {
     Crashed,
     /// The failsafe took over and landed (`[conditions.failsafe]`; see `flight::Flight::landed_s`).
     Landed,
+    /// The failsafe took over but the flight ended before touchdown (neither tracked nor landed).
+    FailsafeAirborne,
 }
 
 /// The record of one flight (`flights/ID.json`).

@@ -132,7 +132,7 @@ pub struct Flight {
     /// there is none).
     pub failsafe_s: Option<f64>,
     /// When the failsafe's landing touched down slower than its limit, s: the flight ended
-    /// landed (then `crash` is `None` unless a limit broke before).
+    /// landed (then `crash` is `None` unless a limit broke before, and the metrics end there).
     pub landed_s: Option<f64>,
 }
 
@@ -261,15 +261,20 @@ fn fly_loop<S: FnMut(f64, &StateVector) -> CascadeCommand>(
     let mut clipped_ticks = 0;
     let mut estimator = conditions.in_loop.as_ref().map(|l| l.start(seed, &x0, plant.vehicle().gravity));
     let failsafe = conditions.in_loop.as_ref().and_then(|l| l.failsafe.as_ref());
-    // Once the failsafe takes over it keeps the flight: the time and the heading it holds.
+    // Once the failsafe takes over it keeps the flight: the time and the heading it holds. It is
+    // armed by the first healthy tick (the filter's prior is not a lost fix; a bound the sensors
+    // never meet leaves it disarmed).
     let mut taken_over: Option<(f64, f64)> = None;
+    let mut armed = false;
     let record = simulate_observed(&plant, &Rk4, &wind, &x0, &opts, |tick| {
         let cmd = match &mut estimator {
             None => step(tick.t, tick.state),
             Some(e) => {
                 let est = e.tick(tick);
                 if let Some((landing, _)) = failsafe {
-                    if taken_over.is_none() && !e.is_healthy() {
+                    let healthy = e.is_healthy();
+                    armed |= healthy;
+                    if armed && !healthy && taken_over.is_none() {
                         taken_over = Some((tick.t, est[idx::EULER + 2]));
                     }
                     if let Some((_, yaw)) = taken_over {
@@ -293,9 +298,6 @@ fn fly_loop<S: FnMut(f64, &StateVector) -> CascadeCommand>(
             std::array::from_fn(|a| if a >= 3 { wrap_angle(d[a] - got[a]) } else { d[a] - got[a] })
         })
         .collect();
-    let dt = 1.0 / opts.tick_hz;
-    let mut metrics = Metrics::from_errors(&errors, dt);
-    metrics.rotors = RotorUse::of(&record.samples, plant.vehicle(), dt, clipped_ticks);
     let failsafe_s = taken_over.map(|(t, _)| t);
     // A landing abandons the reference: from the take-over on, the distance to it is no crash
     // limit (ground contact is judged by the touchdown below, the tilt as always).
@@ -324,6 +326,12 @@ fn fly_loop<S: FnMut(f64, &StateVector) -> CascadeCommand>(
             crash = None;
         }
     }
+    // The metrics end at a touchdown: what the groundless plant does after it is no flight.
+    let end =
+        landed_s.map_or(record.samples.len(), |t| record.samples.iter().take_while(|s| s.t <= t).count());
+    let dt = 1.0 / opts.tick_hz;
+    let mut metrics = Metrics::from_errors(&errors[..end], dt);
+    metrics.rotors = RotorUse::of(&record.samples[..end], plant.vehicle(), dt, clipped_ticks);
     let estimation = estimator.map(|e| e.errors());
     Ok(Flight { record, desired, errors, clipped_ticks, metrics, crash, estimation, failsafe_s, landed_s })
 }

@@ -9,7 +9,7 @@
 //!
 //! Faults act on the fixes the sensor model has already drawn (so a flight's sensor noise is the
 //! same with and without them: a fault removes or moves a fix, it never shifts another fix's
-//! noise) and draw their own randomness from the fault stream ([`super::streams::FAULTS`]): four
+//! noise) and draw their own randomness from the fault stream ([`super::streams::FAULTS`]): five
 //! numbers per due motion-capture fix when any random mocap fault is configured (drop, glitch,
 //! then the glitch direction's three normals), none otherwise. With the default (no fault) every
 //! flight is bit for bit what it was.
@@ -99,7 +99,7 @@ pub struct FaultCounts {
     pub mocap_glitched: usize,
     /// GNSS fixes lost to outages.
     pub gnss_lost: usize,
-    /// GNSS fixes offset by a jump.
+    /// GNSS fixes offset by a jump (once per fix; overlapping jumps add their offsets).
     pub gnss_jumped: usize,
 }
 
@@ -198,10 +198,12 @@ impl SensorFaults {
             counts.gnss_lost += 1;
             return None;
         }
+        let mut jumped = false;
         for j in self.gnss_jumps.iter().filter(|j| j.window().contains(fix.t)) {
             fix.position += Vector3::from(j.offset_m);
-            counts.gnss_jumped += 1;
+            jumped = true;
         }
+        counts.gnss_jumped += usize::from(jumped);
         Some(fix)
     }
 }
