@@ -114,11 +114,22 @@ def main(path):
 
 
 def estimate_errors(flights):
-    by_condition = {}
+    by_condition, faults = {}, {}
     for f in sorted(glob.glob(os.path.join(flights, "*.json"))):
         d = json.load(open(f))
-        if d["outcome"] == "ok" and d.get("estimation"):
-            by_condition.setdefault(d["condition"], []).append(d["estimation"])
+        e = d.get("estimation")
+        if not e:
+            continue
+        if d["outcome"] == "ok":
+            by_condition.setdefault(d["condition"], []).append(e)
+        # Every flight on the filter, whatever its outcome: what the faults did, what it refused.
+        counts = e.get("faults", {})
+        if any(counts.values()):
+            t = faults.setdefault(d["condition"], {"flights": 0, "refused": 0, **{k: 0 for k in counts}})
+            t["flights"] += 1
+            t["refused"] += e["fixes_refused"]
+            for k, v in counts.items():
+                t[k] += v
     print("The estimate against the truth (flights that did not crash):\n")
     print("| condition | flights | position RMS (cm) | velocity RMS (cm/s) | attitude RMS (mrad) |")
     print("| --- | --- | --- | --- | --- |")
@@ -127,6 +138,14 @@ def estimate_errors(flights):
         print(f"| {cond} | {len(es)} | {100 * mean('position_rms_m'):.3f} | {100 * mean('velocity_rms_m_s'):.2f} "
               f"| {1000 * mean('attitude_rms_rad'):.2f} |")
     print()
+    if faults:
+        keys = ["mocap_occluded", "mocap_dropped", "mocap_glitched", "gnss_lost", "gnss_jumped"]
+        print("What the faults did, summed over every flight on the filter (any outcome):\n")
+        print("| condition | flights | " + " | ".join(keys) + " | fixes refused |")
+        print("| --- |" + " --- |" * (len(keys) + 2))
+        for cond, t in faults.items():
+            print(f"| {cond} | {t['flights']} | " + " | ".join(f"{t.get(k, 0):,}" for k in keys) + f" | {t['refused']:,} |")
+        print()
 
 
 if __name__ == "__main__":

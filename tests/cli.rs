@@ -456,6 +456,11 @@ fn identify_runs_the_protocol_on_the_shipped_nanobench_flights() {
     let models = scores["models"].as_array().unwrap();
     let at50 = |i: usize, q: &str| models[i]["horizons"]["50"][q].as_f64().unwrap();
     assert_eq!(models[0]["starts"], 6119, "the test flights' start points");
+    let printed = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        printed.contains("| output-error | B6_linear_ramp_rep1 | 0 | - |"),
+        "B6 has no start point: {printed}"
+    );
     let flights: Vec<&str> =
         models[0]["per_flight"].as_array().unwrap().iter().map(|f| f["flight"].as_str().unwrap()).collect();
     assert_eq!(

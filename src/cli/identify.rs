@@ -193,6 +193,8 @@ pub fn main(args: IdentifyArgs) -> Result<()> {
             scores[0].pooled.starts
         );
         print!("{}", sysid::protocol::table(&scores));
+        println!("\nper held-out flight, the ratios to naive at h = 50:");
+        print!("{}", sysid::protocol::per_flight_table(&scores));
         if let Some(path) = &args.json {
             let text = serde_json::to_string_pretty(&protocol_json(&scores)).context("writing the scores")?;
             write_bytes(path, text.as_bytes()).with_context(|| format!("writing {}", path.display()))?;

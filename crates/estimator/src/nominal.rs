@@ -161,17 +161,9 @@ pub fn mechanise_linearised(x: &Nominal, u: &ImuInput, dt: f64, gravity: f64) ->
 
 /// `Gamma_1(phi) = sum_n [phi]x^n / (n + 1)!`, the left Jacobian of SO(3):
 /// `int_0^1 Exp(s phi) ds`, so that a constant body rate `omega` and specific force `f` over `dt`
-/// give the delta velocity `Gamma_1(omega dt) f dt`.
+/// give the delta velocity `Gamma_1(omega dt) f dt`. It is the right Jacobian at `-phi`.
 pub fn gamma1(phi: &Vector3<f64>) -> Matrix3<f64> {
-    let a2 = phi.norm_squared();
-    let k = skew(phi);
-    let (c1, c2) = if a2 < 1e-8 {
-        (0.5 - a2 / 24.0, 1.0 / 6.0 - a2 / 120.0)
-    } else {
-        let a = a2.sqrt();
-        ((1.0 - a.cos()) / a2, (a - a.sin()) / (a2 * a))
-    };
-    Matrix3::identity() + k * c1 + k * k * c2
+    right_jacobian(&-phi)
 }
 
 /// `Gamma_2(phi) = sum_n [phi]x^n / (n + 2)!`: `int_0^1 int_0^s Exp(u phi) du ds`, so that a

@@ -145,12 +145,15 @@ struct Panel {
     lines: Vec<Vec<(f64, f64)>>,
 }
 
-/// Draws panels in a `rows x cols` grid over `[0, t_end]`, with the legend in the first one.
+/// Draws panels in a `rows x cols` grid over `[0, t_end]` (the x axis labelled `x_desc`), with the
+/// legend in the first one.
+#[allow(clippy::too_many_arguments)]
 fn time_panels(
     figure: &'static str,
     size: (u32, u32),
     grid: (usize, usize),
     t_end: f64,
+    x_desc: &str,
     y_label_px: u32,
     names: &[&str],
     panels: Vec<Panel>,
@@ -169,7 +172,7 @@ fn time_panels(
                 .y_label_area_size(y_label_px)
                 .build_cartesian_2d(0f64..t_end, y)
                 .map_err(&e)?;
-            chart.configure_mesh().x_desc("t (s)").draw().map_err(&e)?;
+            chart.configure_mesh().x_desc(x_desc).draw().map_err(&e)?;
             if !panel.reference.is_empty() {
                 chart.draw_series(LineSeries::new(panel.reference, BLACK.stroke_width(1))).map_err(&e)?;
             }
@@ -230,7 +233,7 @@ pub fn states_figure(path: &Path, model: &FlatModel, series: &[Series<'_>]) -> R
         })
         .collect();
     let names: Vec<&str> = series.iter().map(|s| s.name).collect();
-    time_panels("the states figure", (1600, 1100), (4, 3), t_end, 55, &names, panels)
+    time_panels("the states figure", (1600, 1100), (4, 3), t_end, "t (s)", 55, &names, panels)
 }
 
 /// The smallest error drawn by [`errors_figure`], m or rad.
@@ -277,7 +280,7 @@ pub fn errors_figure(path: &Path, model: &FlatModel, series: &[Series<'_>]) -> R
         })
         .collect();
     let names: Vec<&str> = series.iter().map(|s| s.name).collect();
-    time_panels("the errors figure", (1600, 800), (2, 3), path.duration(), 60, &names, panels)
+    time_panels("the errors figure", (1600, 800), (2, 3), path.duration(), "t (s)", 60, &names, panels)
 }
 
 /// Prediction error against horizon (the identification protocol's figure): one panel per
@@ -289,50 +292,27 @@ pub fn horizon_figure(
     curves: &[Vec<[f64; 4]>],
     dt_s: f64,
 ) -> Result<String, FigureError> {
-    let e = err("horizon figure");
     let steps = curves.iter().map(Vec::len).max().unwrap_or(0);
-    let t_end = steps as f64 * dt_s * 1e3;
-    let mut svg = String::new();
-    {
-        let root = SVGBackend::with_string(&mut svg, (1000, 720)).into_drawing_area();
-        root.fill(&WHITE).map_err(&e)?;
-        for (q, area) in root.split_evenly((2, 2)).iter().enumerate() {
-            let hi = curves.iter().flatten().map(|m| m[q]).filter(|v| v.is_finite()).fold(0.0, f64::max);
-            let mut chart = ChartBuilder::on(area)
-                .caption(titles[q], ("sans-serif", 16))
-                .margin(10)
-                .margin_right(24)
-                .x_label_area_size(32)
-                .y_label_area_size(60)
-                .build_cartesian_2d(0f64..t_end, 0f64..(hi * 1.05).max(1e-9))
-                .map_err(&e)?;
-            chart
-                .configure_mesh()
-                .x_desc("horizon (ms)")
-                .x_label_formatter(&|x| format!("{x:.0}"))
-                .draw()
-                .map_err(&e)?;
-            for (i, (curve, name)) in curves.iter().zip(names).enumerate() {
-                let c = color(i);
-                let points = curve.iter().enumerate().map(|(h, m)| ((h + 1) as f64 * dt_s * 1e3, m[q]));
-                let drawn = chart.draw_series(LineSeries::new(points, c.stroke_width(2))).map_err(&e)?;
-                if q == 0 {
-                    drawn
-                        .label(*name)
-                        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
-                }
-            }
-            if q == 0 {
-                chart
-                    .configure_series_labels()
-                    .position(SeriesLabelPosition::UpperLeft)
-                    .background_style(WHITE.mix(0.8))
-                    .border_style(BLACK)
-                    .draw()
-                    .map_err(&e)?;
-            }
-        }
-        root.present().map_err(&e)?;
-    }
-    Ok(svg)
+    let panels = titles
+        .iter()
+        .enumerate()
+        .map(|(q, title)| Panel {
+            title: title.to_string(),
+            reference: Vec::new(),
+            lines: curves
+                .iter()
+                .map(|c| c.iter().enumerate().map(|(h, m)| ((h + 1) as f64 * dt_s * 1e3, m[q])).collect())
+                .collect(),
+        })
+        .collect();
+    time_panels(
+        "the horizon figure",
+        (1000, 720),
+        (2, 2),
+        steps as f64 * dt_s * 1e3,
+        "horizon (ms)",
+        60,
+        names,
+        panels,
+    )
 }

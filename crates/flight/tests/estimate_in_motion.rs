@@ -5,13 +5,13 @@
 //! 100 Hz with 1e-5 m and 1e-5 rad, the filter matched to them. Before the IMU gave integrated
 //! deltas, the attitude error was 1.6e-3 rad at 100 Hz and 1.7e-4 at 1000 Hz.
 
-use control_pid::AnyController;
+mod common;
+
 use flight::conditions::{Conditions, ConditionsConfig, EstimatorKind};
-use flight::controllers::bundled_controller;
 use flight::trajectory::{Path, TrajectoryConfig};
 use flight::{EstimationErrors, fly_in};
+use quad_dynamics::Vehicle;
 use quad_dynamics::sensors::{ImuConfig, MocapConfig, SensorsConfig};
-use quad_dynamics::{SimOptions, Vehicle};
 
 /// The near-noiseless sensors of the issue, motion capture at `mocap_hz`.
 fn sensors(mocap_hz: f64) -> SensorsConfig {
@@ -35,35 +35,23 @@ fn sensors(mocap_hz: f64) -> SensorsConfig {
 fn estimate_errors(trajectory: &TrajectoryConfig, tick_hz: f64, sensors: SensorsConfig) -> EstimationErrors {
     let vehicle = Vehicle::paper();
     let path = Path::new(trajectory).unwrap();
-    let opts = SimOptions { tick_hz, substep_s: 1e-3, ..SimOptions::default() };
+    let opts = common::sim(tick_hz);
     let cfg = ConditionsConfig {
         estimator: EstimatorKind::Ekf,
         sensor_models: Some(sensors),
         ..Default::default()
     };
     let conditions = Conditions::new(cfg, &opts, &vehicle).unwrap();
-    let se3 =
-        AnyController::from_toml(bundled_controller("se3-tuned").unwrap(), &vehicle, 1.0 / tick_hz).unwrap();
+    let se3 = common::bundled("se3-tuned", &vehicle, tick_hz);
     let flight = fly_in(&se3, &vehicle, &path, &opts, &conditions, 7).unwrap();
     assert!(flight.crash.is_none(), "{:?}", flight.crash);
     flight.estimation.expect("an EKF flight")
 }
 
-fn circle() -> TrajectoryConfig {
-    // 1 m radius at 1 m/s: a lap in 2 pi s, entered and left by 1 s ramps.
-    TrajectoryConfig::Circle {
-        radius_m: 1.0,
-        altitude_m: 1.0,
-        period_s: std::f64::consts::TAU,
-        laps: 1.0,
-        ramp_s: 1.0,
-    }
-}
-
 #[test]
 fn the_estimate_is_at_the_noise_level_on_a_circle_at_every_tick_rate() {
     for tick_hz in [100.0, 200.0, 400.0, 1000.0] {
-        let e = estimate_errors(&circle(), tick_hz, sensors(100.0));
+        let e = estimate_errors(&common::circle(), tick_hz, sensors(100.0));
         assert!(
             e.position_rms_m < 5e-5 && e.attitude_rms_rad < 5e-5,
             "{tick_hz} Hz: position RMS {:.2e} m, attitude RMS {:.2e} rad",
@@ -72,7 +60,7 @@ fn the_estimate_is_at_the_noise_level_on_a_circle_at_every_tick_rate() {
         );
     }
     // A fix at every tick changes nothing of the prediction: still at the noise level.
-    let e = estimate_errors(&circle(), 200.0, sensors(200.0));
+    let e = estimate_errors(&common::circle(), 200.0, sensors(200.0));
     assert!(e.position_rms_m < 5e-5 && e.attitude_rms_rad < 5e-5, "{e:?}");
 }
 

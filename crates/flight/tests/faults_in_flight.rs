@@ -3,38 +3,27 @@
 //! refuses glitched fixes (and almost nothing else: the chi-square tail), and faults without the
 //! EKF are refused by name.
 
-use control_pid::AnyController;
+mod common;
+
 use estimator::EkfConfig;
 use flight::conditions::{Conditions, ConditionsConfig, EstimatorKind};
-use flight::controllers::bundled_controller;
 use flight::trajectory::{Path, TrajectoryConfig};
 use flight::{EstimationErrors, fly_in};
 use quad_dynamics::sensors::{FaultWindow, SensorFaults, SensorsConfig};
 use quad_dynamics::{SimOptions, Vehicle};
 
-fn circle() -> TrajectoryConfig {
-    TrajectoryConfig::Circle {
-        radius_m: 1.0,
-        altitude_m: 1.0,
-        period_s: std::f64::consts::TAU,
-        laps: 1.0,
-        ramp_s: 1.0,
-    }
-}
-
 /// se3-realistic on the circle at 200 Hz, indoor sensors, the EKF matched and changed by `ekf`.
 fn fly(faults: SensorFaults, ekf: impl Fn(&mut EkfConfig), seed: u64) -> EstimationErrors {
     let vehicle = Vehicle::paper();
-    let opts = SimOptions { tick_hz: 200.0, substep_s: 1e-3, ..SimOptions::default() };
+    let opts = common::sim(200.0);
     let mut ekf_cfg = EkfConfig::matched(&SensorsConfig::indoor(), vehicle.gravity);
     ekf(&mut ekf_cfg);
     let cfg =
         ConditionsConfig { estimator: EstimatorKind::Ekf, ekf: Some(ekf_cfg), faults, ..Default::default() };
     let conditions = Conditions::new(cfg, &opts, &vehicle).unwrap();
-    let se3 =
-        AnyController::from_toml(bundled_controller("se3-realistic").unwrap(), &vehicle, 1.0 / opts.tick_hz)
-            .unwrap();
-    let flight = fly_in(&se3, &vehicle, &Path::new(&circle()).unwrap(), &opts, &conditions, seed).unwrap();
+    let se3 = common::bundled("se3-realistic", &vehicle, opts.tick_hz);
+    let flight =
+        fly_in(&se3, &vehicle, &Path::new(&common::circle()).unwrap(), &opts, &conditions, seed).unwrap();
     assert!(flight.crash.is_none(), "{:?}", flight.crash);
     flight.estimation.unwrap()
 }
@@ -98,16 +87,14 @@ fn faults_without_the_filter_are_refused_by_name() {
 /// without the failsafe.
 fn lost_fix(failsafe: Option<flight::conditions::FailsafeConfig>, seed: u64) -> flight::Flight {
     let vehicle = Vehicle::paper();
-    let opts = SimOptions { tick_hz: 200.0, substep_s: 1e-3, ..SimOptions::default() };
+    let opts = common::sim(200.0);
     let faults = SensorFaults {
         mocap_occlusions: vec![FaultWindow { start_s: 2.0, duration_s: 1e3 }],
         ..SensorFaults::default()
     };
     let cfg = ConditionsConfig { estimator: EstimatorKind::Ekf, faults, failsafe, ..Default::default() };
     let conditions = Conditions::new(cfg, &opts, &vehicle).unwrap();
-    let se3 =
-        AnyController::from_toml(bundled_controller("se3-realistic").unwrap(), &vehicle, 1.0 / opts.tick_hz)
-            .unwrap();
+    let se3 = common::bundled("se3-realistic", &vehicle, opts.tick_hz);
     let hover = TrajectoryConfig::Hover { position_m: [0.0, 0.0, 1.0], duration_s: 20.0 };
     fly_in(&se3, &vehicle, &Path::new(&hover).unwrap(), &opts, &conditions, seed).unwrap()
 }
@@ -150,14 +137,12 @@ fn the_gate_refuses_clean_fixes_at_the_rate_of_its_chi_square_tail() {
     // Hovering 100 s indoors (10,001 motion-capture fixes a flight), the gate at p = 0.99: a
     // consistent filter refuses 1 % of the clean fixes, within the binomial spread.
     let vehicle = Vehicle::paper();
-    let opts = SimOptions { tick_hz: 200.0, substep_s: 1e-3, ..SimOptions::default() };
+    let opts = common::sim(200.0);
     let mut ekf = EkfConfig::matched(&SensorsConfig::indoor(), vehicle.gravity);
     ekf.innovation_gate_probability = Some(0.99);
     let cfg = ConditionsConfig { estimator: EstimatorKind::Ekf, ekf: Some(ekf), ..Default::default() };
     let conditions = Conditions::new(cfg, &opts, &vehicle).unwrap();
-    let se3 =
-        AnyController::from_toml(bundled_controller("se3-realistic").unwrap(), &vehicle, 1.0 / opts.tick_hz)
-            .unwrap();
+    let se3 = common::bundled("se3-realistic", &vehicle, opts.tick_hz);
     let hover =
         Path::new(&TrajectoryConfig::Hover { position_m: [0.0, 0.0, 1.0], duration_s: 100.0 }).unwrap();
     let (mut refused, mut total) = (0usize, 0usize);
@@ -179,7 +164,7 @@ fn the_failsafe_arms_at_the_first_healthy_tick_and_owns_the_health_bound() {
     // No fix for the first 0.5 s: the filter's prior (1 m per axis) is above any bound, but that
     // is no lost fix: the failsafe arms with the first healthy tick and never takes over.
     let vehicle = Vehicle::paper();
-    let opts = SimOptions { tick_hz: 200.0, substep_s: 1e-3, ..SimOptions::default() };
+    let opts = common::sim(200.0);
     let faults = SensorFaults {
         mocap_occlusions: vec![FaultWindow { start_s: 0.0, duration_s: 0.5 }],
         ..SensorFaults::default()
@@ -192,10 +177,8 @@ fn the_failsafe_arms_at_the_first_healthy_tick_and_owns_the_health_bound() {
         ..Default::default()
     };
     let conditions = Conditions::new(cfg, &opts, &vehicle).unwrap();
-    let se3 =
-        AnyController::from_toml(bundled_controller("se3-realistic").unwrap(), &vehicle, 1.0 / opts.tick_hz)
-            .unwrap();
-    let f = fly_in(&se3, &vehicle, &Path::new(&circle()).unwrap(), &opts, &conditions, 1).unwrap();
+    let se3 = common::bundled("se3-realistic", &vehicle, opts.tick_hz);
+    let f = fly_in(&se3, &vehicle, &Path::new(&common::circle()).unwrap(), &opts, &conditions, 1).unwrap();
     assert!(f.failsafe_s.is_none() && f.crash.is_none(), "{:?} {:?}", f.failsafe_s, f.crash);
     assert!(f.estimation.unwrap().first_unhealthy_s == Some(0.0));
     // A health bound of the filter's own that differs from the failsafe's is refused by name.

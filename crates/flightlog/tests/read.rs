@@ -368,6 +368,6 @@ fn gzip_compressed_logs_read_as_their_text() {
     let unzipped = read(bytes.as_slice(), &default()).unwrap();
     assert_eq!(unzipped, plain);
     // A truncated archive is an error, not a panic or a short log.
-    let err = read(&bytes[..bytes.len() / 2], &default()).unwrap_err();
-    assert!(!err.to_string().is_empty());
+    let err = read(&bytes[..bytes.len() / 2], &default()).unwrap_err().to_string();
+    assert!(err.contains("incomplete deflate stream"), "{err}");
 }

@@ -17,7 +17,7 @@
 
 use nalgebra::UnitQuaternion;
 
-use crate::models::{AccelModel, State, filtered_thrusts};
+use crate::models::{AccelModel, filtered_thrusts};
 use crate::signals::Signals;
 
 /// Flights fitted on. Every trajectory type with two or more flights has some in each set: circle
@@ -78,15 +78,6 @@ impl Acc {
     }
 }
 
-fn state(sig: &Signals, k: usize) -> State {
-    State {
-        position_m: sig.position_m[k],
-        velocity_m_s: sig.velocity_m_s[k],
-        attitude: sig.attitude[k],
-        body_rate_rad_s: sig.body_rate_rad_s[k],
-    }
-}
-
 /// One-step and k-step metrics of `model` pooled over `test`, for horizons in seconds (rounded to
 /// whole grid steps).
 pub fn evaluate(model: &dyn AccelModel, test: &[Signals], horizons_s: &[f64], mode: AttitudeMode) -> Metrics {
@@ -100,7 +91,7 @@ pub fn evaluate(model: &dyn AccelModel, test: &[Signals], horizons_s: &[f64], mo
             if !sig.evaluable[k] {
                 continue;
             }
-            let a = model.accel_from_thrusts(&state(sig, k), &thrusts[k]);
+            let a = model.accel_from_thrusts(&sig.state(k), &thrusts[k]);
             lin.add((a.linear_world_m_s2 - sig.accel_world_m_s2[k]).norm_squared());
             ang.add((a.angular_body_rad_s2 - sig.ang_accel_rad_s2[k]).norm_squared());
         }
@@ -115,7 +106,7 @@ pub fn evaluate(model: &dyn AccelModel, test: &[Signals], horizons_s: &[f64], mo
                 if run[k] < h + 1 {
                     continue;
                 }
-                let mut s = state(sig, k);
+                let mut s = sig.state(k);
                 for j in 0..h {
                     let a = model.accel_from_thrusts(&s, &thrusts[k + j]);
                     s.velocity_m_s += sig.dt_s * a.linear_world_m_s2;

@@ -141,19 +141,10 @@ pub fn start_points(sig: &Signals) -> Vec<usize> {
     (0..n).filter(|&k| run[k] > STEPS).collect()
 }
 
-fn measured(sig: &Signals, k: usize) -> State {
-    State {
-        position_m: sig.position_m[k],
-        velocity_m_s: sig.velocity_m_s[k],
-        attitude: sig.attitude[k],
-        body_rate_rad_s: sig.body_rate_rad_s[k],
-    }
-}
-
 /// The predicted states at steps `1..=STEPS` from the measured state at `start` (`thrusts`: the
 /// model's lagged rotor thrusts of the whole flight, [`filtered_thrusts`]; ignored for `naive`).
 pub fn rollout(predictor: &Predictor<'_>, sig: &Signals, thrusts: &[[f64; 4]], start: usize) -> Vec<State> {
-    let mut s = measured(sig, start);
+    let mut s = sig.state(start);
     let dt = sig.dt_s;
     (0..STEPS)
         .map(|j| {
@@ -236,6 +227,27 @@ pub fn table(rows: &[ModelScores]) -> String {
         for (h, e, base) in lines {
             let cells: Vec<String> = (0..4).map(|q| cell(e[q], base.map(|b| b[q]))).collect();
             s += &format!("| {} | {h} | {} |\n", r.name, cells.join(" | "));
+        }
+    }
+    s
+}
+
+/// Per flight, the ratios to the `naive` row's mean errors at the protocol's last horizon (h = 50)
+/// of every other row (Markdown); a flight without start points shows `-`.
+pub fn per_flight_table(rows: &[ModelScores]) -> String {
+    let Some(naive) = rows.iter().find(|r| r.name == "naive") else { return String::new() };
+    let mut s = String::from(
+        "| model | flight | starts | position | velocity | rotation | body rate |\n| --- | --- | --- | --- | --- | --- | --- |\n",
+    );
+    for r in rows.iter().filter(|r| r.name != "naive") {
+        for ((flight, sc), (_, base)) in r.per_flight.iter().zip(&naive.per_flight) {
+            let cells: Vec<String> = if sc.starts == 0 {
+                vec!["-".to_string(); 4]
+            } else {
+                let (e, b) = (sc.at(STEPS), base.at(STEPS));
+                (0..4).map(|q| format!("{:.3}", e[q] / b[q])).collect()
+            };
+            s += &format!("| {} | {flight} | {} | {} |\n", r.name, sc.starts, cells.join(" | "));
         }
     }
     s

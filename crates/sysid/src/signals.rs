@@ -181,6 +181,16 @@ impl Signals {
         }
     }
 
+    /// The measured state at row `k` (Vicon position, velocity and attitude, the gyro's rate).
+    pub fn state(&self, k: usize) -> crate::models::State {
+        crate::models::State {
+            position_m: self.position_m[k],
+            velocity_m_s: self.velocity_m_s[k],
+            attitude: self.attitude[k],
+            body_rate_rad_s: self.body_rate_rad_s[k],
+        }
+    }
+
     /// Number of usable rows.
     pub fn usable_rows(&self) -> usize {
         self.usable.iter().filter(|&&u| u).count()

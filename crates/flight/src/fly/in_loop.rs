@@ -64,6 +64,8 @@ pub(super) struct Running<'a> {
     unhealthy_s: f64,
     first_unhealthy_s: Option<f64>,
     sigma_max: f64,
+    /// The health at the last tick.
+    healthy: bool,
 }
 
 impl InLoop {
@@ -95,6 +97,7 @@ impl InLoop {
             unhealthy_s: 0.0,
             first_unhealthy_s: None,
             sigma_max: 0.0,
+            healthy: true,
         }
     }
 }
@@ -115,7 +118,8 @@ impl Running<'_> {
             }
         }
         self.sigma_max = self.sigma_max.max(self.filter.position_sigma_m());
-        if !self.ekf.is_healthy(&self.filter) {
+        self.healthy = self.ekf.is_healthy(&self.filter);
+        if !self.healthy {
             self.unhealthy_s += self.last_t.map_or(0.0, |t0| t - t0);
             self.first_unhealthy_s.get_or_insert(t);
         }
@@ -136,9 +140,9 @@ impl Running<'_> {
         self.filter.state_vector()
     }
 
-    /// Whether the filter's estimate is healthy now (`estimator::Ekf::is_healthy`).
+    /// Whether the filter's estimate was healthy at the last tick (`estimator::Ekf::is_healthy`).
     pub(super) fn is_healthy(&self) -> bool {
-        self.ekf.is_healthy(&self.filter)
+        self.healthy
     }
 
     /// The error summary of the flight so far.
