@@ -91,16 +91,23 @@ impl Default for CrashLimits {
 }
 
 impl CrashLimits {
-    /// The first tick that breaks a limit.
-    pub fn first_crash(&self, record: &Trajectory, errors: &[[f64; 6]]) -> Option<Crash> {
+    /// The first tick that breaks a limit. From `abandoned_s` on (a failsafe's take-over: the
+    /// flight no longer follows the reference) the distance to the reference is no limit.
+    pub fn first_crash(
+        &self,
+        record: &Trajectory,
+        errors: &[[f64; 6]],
+        abandoned_s: Option<f64>,
+    ) -> Option<Crash> {
         let tilt = self.max_tilt_deg.to_radians();
+        let followed = |t: f64| abandoned_s.is_none_or(|t0| t < t0);
         record.samples.iter().zip(errors).find_map(|(s, e)| {
             let x = &s.state;
             let reason = if x[idx::POS + 2] < self.ground_z_m {
                 CrashReason::Ground
             } else if x[idx::EULER].abs() > tilt || x[idx::EULER + 1].abs() > tilt {
                 CrashReason::Tilt
-            } else if e[..3].iter().any(|v| v.abs() > self.max_error_m) {
+            } else if followed(s.t) && e[..3].iter().any(|v| v.abs() > self.max_error_m) {
                 CrashReason::Error
             } else {
                 return None;
@@ -301,18 +308,7 @@ fn fly_loop<S: FnMut(f64, &StateVector) -> CascadeCommand>(
     let failsafe_s = taken_over.map(|(t, _)| t);
     // A landing abandons the reference: from the take-over on, the distance to it is no crash
     // limit (ground contact is judged by the touchdown below, the tilt as always).
-    let judged: std::borrow::Cow<'_, [[f64; 6]]> = match failsafe_s {
-        None => std::borrow::Cow::Borrowed(&errors),
-        Some(t0) => std::borrow::Cow::Owned(
-            record
-                .samples
-                .iter()
-                .zip(&errors)
-                .map(|(s, e)| if s.t >= t0 { [0.0, 0.0, 0.0, e[3], e[4], e[5]] } else { *e })
-                .collect(),
-        ),
-    };
-    let mut crash = conditions.crash.first_crash(&record, &judged);
+    let mut crash = conditions.crash.first_crash(&record, &errors, failsafe_s);
     let mut landed_s = None;
     if let (Some(t0), Some((_, max_speed))) = (failsafe_s, failsafe) {
         let ground = conditions.crash.ground_z_m + TOUCHDOWN_HEIGHT_M;
