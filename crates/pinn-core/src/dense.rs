@@ -206,6 +206,36 @@ impl Dense {
     /// [`DenseWorkspace::outputs`]); the gradient with respect to every parameter is written to
     /// `grad`.
     pub fn backward<F: Scalar>(&self, params: &[F], ws: &mut DenseWorkspace<F>, dy: &[F], grad: &mut [F]) {
+        self.backward_impl(params, ws, dy, grad, None);
+    }
+
+    /// [`Dense::backward`], and also the gradient with respect to the inputs into `dx`
+    /// (`d_in x rows`, the layout of [`DenseWorkspace::inputs_mut`]): `dx = W_1^T G_1`. What a
+    /// loss through a recurrence needs, where an input of one step is the output of the last
+    /// (backpropagation through a rollout).
+    ///
+    /// # Panics
+    /// On slices of the wrong length.
+    pub fn backward_with_input<F: Scalar>(
+        &self,
+        params: &[F],
+        ws: &mut DenseWorkspace<F>,
+        dy: &[F],
+        grad: &mut [F],
+        dx: &mut [F],
+    ) {
+        assert_eq!(dx.len(), self.sizes[0] * ws.rows, "input gradient of the wrong shape");
+        self.backward_impl(params, ws, dy, grad, Some(dx));
+    }
+
+    fn backward_impl<F: Scalar>(
+        &self,
+        params: &[F],
+        ws: &mut DenseWorkspace<F>,
+        dy: &[F],
+        grad: &mut [F],
+        dx: Option<&mut [F]>,
+    ) {
         assert_eq!(grad.len(), self.n_params, "gradient vector of the wrong length");
         let n = ws.rows;
         let layers = self.sizes.len() - 1;
@@ -237,6 +267,12 @@ impl Dense {
                 let (w, _) = self.weights(params, l);
                 matmul(MatMut::from_column_major_slice_mut(&mut ws.g_h[..i * n], i, n), w.transpose(), gz);
             }
+        }
+        if let Some(dx) = dx {
+            let (o, i) = (self.sizes[1], self.sizes[0]);
+            let (w, _) = self.weights(params, 0);
+            let gz = MatRef::from_column_major_slice(&ws.g_z[..o * n], o, n);
+            matmul(MatMut::from_column_major_slice_mut(dx, i, n), w.transpose(), gz);
         }
     }
 
@@ -354,6 +390,35 @@ mod tests {
                         grad[i]
                     );
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn input_gradient_matches_central_differences() {
+        let mut rng = ChaCha8Rng::seed_from_u64(12);
+        for hidden in [vec![], vec![5], vec![4, 6]] {
+            let (d_in, d_out, rows) = (3, 2, 4);
+            let d = net(d_in, hidden.clone(), d_out, Activation::Tanh);
+            let p: Vec<f64> = d.init(7);
+            let x: Vec<f64> = (0..d_in * rows).map(|_| rng.random_range(-2.0..2.0)).collect();
+            let c: Vec<f64> = (0..d_out * rows).map(|_| rng.random_range(-1.0..1.0)).collect();
+            let mut ws = d.workspace(rows);
+            ws.inputs_mut().copy_from_slice(&x);
+            d.forward(&p, &mut ws);
+            let (mut grad, mut dx) = (vec![0.0; d.n_params()], vec![0.0; d_in * rows]);
+            d.backward_with_input(&p, &mut ws, &c, &mut grad, &mut dx);
+            let mut only = vec![0.0; d.n_params()];
+            d.forward(&p, &mut ws);
+            d.backward(&p, &mut ws, &c, &mut only);
+            assert_eq!(grad, only, "the parameter gradient is the same with or without dx");
+            for i in 0..x.len() {
+                let h = 1e-6;
+                let (mut xp, mut xm) = (x.clone(), x.clone());
+                xp[i] += h;
+                xm[i] -= h;
+                let fd = (loss(&d, &p, &xp, rows, &c) - loss(&d, &p, &xm, rows, &c)) / (2.0 * h);
+                assert!((fd - dx[i]).abs() <= 1e-7 * (1.0 + fd.abs()), "{hidden:?} input {i}: fd {fd} vs {}", dx[i]);
             }
         }
     }

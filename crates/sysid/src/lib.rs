@@ -99,6 +99,7 @@ pub mod fit;
 pub mod hybrid;
 pub mod lstsq;
 pub mod models;
+pub mod multistep;
 pub mod output_error;
 pub mod protocol;
 pub mod signals;
@@ -113,6 +114,7 @@ pub use models::{
     Accel, AccelModel, ConstantVelocity, GRAVITY_M_S2, Identified, Nominal, RotationalCoefficients, State,
     ThrustMap, filtered_thrusts,
 };
+pub use multistep::{MultiStep, MultiStepConfig, MultiStepReport, Variant, train_multistep};
 pub use output_error::{AxisModel, OutputError, OutputErrorOptions, fit_output_error};
 pub use protocol::{ModelScores, Predictor, Scores, evaluate_protocol};
 pub use signals::{LagOption, SignalOptions, Signals};

@@ -6,29 +6,15 @@
 #![allow(clippy::needless_range_loop)]
 
 use nalgebra::{UnitQuaternion, Vector3};
-use sysid::models::{AccelModel, RotationalCoefficients, ThrustMap, filtered_thrusts};
+use sysid::models::{AccelModel, filtered_thrusts};
 use sysid::protocol::{HORIZONS, STEPS, start_points, table};
 use sysid::{
     AxisModel, Identified, OutputError, OutputErrorOptions, Predictor, Signals, evaluate_protocol,
     fit_output_error,
 };
 
-fn model() -> Identified {
-    Identified {
-        mass_kg: 0.027,
-        thrust: ThrustMap::Quadratic { k_t: 0.0075 },
-        drag_h_kg_s: 0.011,
-        drag_z_kg_s: 0.004,
-        motor_tau_s: 0.03,
-        arm_length_m: 0.046,
-        rotational: RotationalCoefficients {
-            gain: Vector3::new(900.0, 850.0, 300.0),
-            gyro: Vector3::new(0.1, -0.1, 0.0),
-            bias_rad_s2: Vector3::new(0.2, -0.1, 0.05),
-        },
-        pwm_full: 65535.0,
-    }
-}
+mod common;
+use common::{flown_by_output_error, model};
 
 /// A flight of `n` rows flown by `model` itself from hover, the commands wobbling around hover, by
 /// the protocol's own step.
@@ -128,42 +114,6 @@ fn start_points_are_the_fully_usable_windows() {
     for &h in &HORIZONS {
         assert_eq!(rows[0].pooled.at(h)[3], rows[1].pooled.at(h)[3], "h = {h}");
     }
-}
-
-/// A flight flown by the output-error model `truth` (its delay read from the thrust history).
-fn flown_by_output_error(truth: &OutputError, n: usize) -> Signals {
-    let mut sig = Signals::synthetic_empty("flown-by-output-error", 0.01, n);
-    let hover = (0.027 * 9.80665 / 4.0 / 0.0075_f64).sqrt() / 3.9 * 65535.0;
-    for k in 0..n {
-        let s = k as f64;
-        // Differential commands rich enough to tell the delays apart.
-        sig.pwm[k] = std::array::from_fn(|i| {
-            hover
-                * (1.0
-                    + 0.01 * (0.05 * s + 1.7 * i as f64).sin()
-                    + 0.004 * (0.31 * s * (1.0 + i as f64)).sin())
-        });
-        sig.vbat_v[k] = 3.9;
-    }
-    let thrusts = filtered_thrusts(truth, &sig.pwm, &sig.vbat_v, sig.dt_s);
-    let mut st = sysid::State {
-        position_m: Vector3::new(0.0, 0.0, 1.0),
-        velocity_m_s: Vector3::zeros(),
-        attitude: UnitQuaternion::identity(),
-        body_rate_rad_s: Vector3::new(0.3, -0.2, 0.1),
-    };
-    for k in 0..n {
-        sig.position_m[k] = st.position_m;
-        sig.velocity_m_s[k] = st.velocity_m_s;
-        sig.attitude[k] = st.attitude;
-        sig.body_rate_rad_s[k] = st.body_rate_rad_s;
-        let a = truth.accel_at(&st, &thrusts, k);
-        st.body_rate_rad_s += sig.dt_s * a.angular_body_rad_s2;
-        st.attitude *= UnitQuaternion::from_scaled_axis(st.body_rate_rad_s * sig.dt_s);
-        st.velocity_m_s += sig.dt_s * a.linear_world_m_s2;
-        st.position_m += sig.dt_s * st.velocity_m_s;
-    }
-    sig
 }
 
 #[test]
