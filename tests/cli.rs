@@ -405,7 +405,20 @@ fn identify_writes_a_vehicle_file_that_the_other_commands_fly() {
         serde_json::from_str(&std::fs::read_to_string(dir.join("scores.json")).unwrap()).unwrap();
     let names: Vec<&str> =
         scores["models"].as_array().unwrap().iter().map(|m| m["name"].as_str().unwrap()).collect();
-    assert_eq!(names, ["naive", "physics-zero-rate", "identified", "output-error"]);
+    assert_eq!(
+        names,
+        [
+            "naive",
+            "physics-zero-rate",
+            "identified",
+            "output-error",
+            "hybrid-ms",
+            "network-ms",
+            "physics-loss-ms"
+        ]
+    );
+    // One log: no validation flight, so the last epoch of each seed is kept; every seed is listed.
+    assert_eq!(scores["models"][4]["seeds"].as_array().unwrap().len(), 3, "{}", scores["models"][4]);
     for h in ["1", "10", "25", "50"] {
         let naive = &scores["models"][0]["horizons"][h];
         assert!(naive["rotation_rad"].as_f64().unwrap() > 0.0, "{naive}");
@@ -450,7 +463,15 @@ fn identify_runs_the_protocol_on_the_shipped_nanobench_flights() {
     let dir = scratch("identify-nanobench");
     let data = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/nanobench");
     let json = dir.join("scores.json");
-    let o = quadpinn(&["identify", "--nanobench", data.to_str().unwrap(), "--json", json.to_str().unwrap()]);
+    let o = quadpinn(&[
+        "identify",
+        "--nanobench",
+        data.to_str().unwrap(),
+        "--json",
+        json.to_str().unwrap(),
+        "--seeds",
+        "1",
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let scores: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     let models = scores["models"].as_array().unwrap();
@@ -473,6 +494,12 @@ fn identify_runs_the_protocol_on_the_shipped_nanobench_flights() {
     assert!(at50(3, "rotation_rad") < at50(0, "rotation_rad"));
     assert!(at50(3, "body_rate_rad_s") < 0.7 * at50(0, "body_rate_rad_s"));
     assert!(at50(3, "position_m") < 0.16 * at50(0, "position_m"));
+    // The hybrid trained on the multi-step loss predicts the rotation and the velocity better
+    // than the output-error physics it starts from (docs/identification.md: 0.903 against 0.983
+    // of naive in rotation, seed 0).
+    assert_eq!(models[4]["name"], "hybrid-ms");
+    assert!(at50(4, "rotation_rad") < 0.95 * at50(3, "rotation_rad"));
+    assert!(at50(4, "velocity_m_s") < at50(3, "velocity_m_s"));
 }
 
 #[test]

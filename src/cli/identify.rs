@@ -8,10 +8,12 @@ use anyhow::{Context, Result, bail};
 use experiments::store::write_bytes;
 use quad_dynamics::Vehicle;
 use quad_dynamics::params::RawVehicle;
+use rayon::prelude::*;
 use sysid::{
-    AttitudeMode, ConstantVelocity, Nominal, OutputErrorOptions, Predictor, SignalOptions, Signals,
-    TEST_FLIGHTS, TRAIN_FLIGHTS, ThrustForm, VehicleOptions, evaluate, evaluate_protocol, fit_options_for,
-    fit_output_error, identify, table, to_vehicle,
+    AttitudeMode, ConstantVelocity, ModelScores, MultiStep, MultiStepConfig, MultiStepReport, Nominal,
+    OutputError, OutputErrorOptions, Predictor, SignalOptions, Signals, TEST_FLIGHTS, TRAIN_FLIGHTS,
+    ThrustForm, VALIDATION_FLIGHTS, Variant, VehicleOptions, evaluate, evaluate_protocol, fit_options_for,
+    fit_output_error, identify, table, to_vehicle, train_multistep,
 };
 
 use super::{git_revision, read_or_default};
@@ -64,6 +66,12 @@ pub struct IdentifyArgs {
     /// protocol_horizons.svg into this directory
     #[arg(long)]
     svg: Option<PathBuf>,
+    /// Training seeds of each learned model (hybrid-ms, network-ms, physics-loss-ms; trained on the
+    /// protocol's multi-step loss, docs/identification.md); the protocol's row of each is the seed
+    /// with the lowest validation loss, the spread over all seeds printed beside it; 0: no learned
+    /// models
+    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u64).range(0..=32))]
+    seeds: u64,
 }
 
 fn load(path: &Path, opts: &SignalOptions) -> Result<Signals> {
@@ -179,24 +187,52 @@ pub fn main(args: IdentifyArgs) -> Result<()> {
             }
             None => println!("\nno output-error row: the training flights have no usable 0.5 s window"),
         }
+        let learned = match &oe {
+            Some(oe) if args.seeds > 0 => train_learned(oe, &train, args.seeds)?,
+            _ => Vec::new(),
+        };
         let mut predictors =
             vec![Predictor::Naive, Predictor::ZeroRate(&id.model), Predictor::Model(&id.model)];
         predictors.extend(oe.as_ref().map(|m| Predictor::Model(m)));
         let t_protocol = Instant::now();
-        let scores = evaluate_protocol(&predictors, &test);
+        let mut scores = evaluate_protocol(&predictors, &test);
         let protocol_s = t_protocol.elapsed().as_secs_f64();
+        // Every seed of every learned model (for the spread), in parallel: one model each.
+        let t_learned = Instant::now();
+        let seed_scores: Vec<ModelScores> = learned
+            .par_iter()
+            .map(|l| evaluate_protocol(&[Predictor::Model(&l.model)], &test).remove(0))
+            .collect();
+        let learned_protocol_s = t_learned.elapsed().as_secs_f64();
+        for i in chosen(&learned) {
+            scores
+                .push(ModelScores { name: learned[i].variant.name().to_string(), ..seed_scores[i].clone() });
+        }
         println!(
             "\nthe identification benchmark's protocol (open loop from every valid start, 50 steps of \
              {:.0} ms, only the logged commands; mean error norms, in brackets the ratio to naive; \
-             {} start points, {protocol_s:.2} s):",
+             {} start points, {protocol_s:.2} s for the first four rows, {learned_protocol_s:.2} s for \
+             the {} learned models on {} threads):",
             test[0].dt_s * 1e3,
-            scores[0].pooled.starts
+            scores[0].pooled.starts,
+            learned.len(),
+            rayon::current_num_threads()
         );
         print!("{}", sysid::protocol::table(&scores));
         println!("\nper held-out flight, the ratios to naive at h = 50:");
         print!("{}", sysid::protocol::per_flight_table(&scores));
+        if !learned.is_empty() {
+            println!(
+                "\nthe learned models over their {} seeds: ratios to naive at h = 50, mean (min-max); the \
+                 row above is the seed with the lowest validation loss",
+                args.seeds
+            );
+            print!("{}", spread_table(&learned, &seed_scores, &scores[0]));
+        }
         if let Some(path) = &args.json {
-            let text = serde_json::to_string_pretty(&protocol_json(&scores)).context("writing the scores")?;
+            let mut json = protocol_json(&scores);
+            add_seeds_json(&mut json, &learned, &seed_scores);
+            let text = serde_json::to_string_pretty(&json).context("writing the scores")?;
             write_bytes(path, text.as_bytes()).with_context(|| format!("writing {}", path.display()))?;
             println!("wrote {}", path.display());
         }
@@ -229,6 +265,155 @@ pub fn main(args: IdentifyArgs) -> Result<()> {
         println!("wrote {}", out.display());
     }
     Ok(())
+}
+
+/// One trained learned model.
+struct Learned {
+    variant: Variant,
+    seed: u64,
+    model: MultiStep,
+    report: MultiStepReport,
+    seconds: f64,
+}
+
+impl Learned {
+    /// What chooses the seed: the validation loss, or the last training loss without validation.
+    fn selection_loss(&self) -> f64 {
+        if self.report.validation_windows > 0 {
+            self.report.validation_best
+        } else {
+            self.report.history.last().map_or(f64::INFINITY, |e| e.train)
+        }
+    }
+}
+
+/// Per variant that was trained, the index of its seed with the lowest selection loss: the
+/// protocol's row of that model.
+fn chosen(learned: &[Learned]) -> Vec<usize> {
+    Variant::ALL
+        .iter()
+        .filter_map(|v| {
+            (0..learned.len())
+                .filter(|&i| learned[i].variant == *v)
+                .min_by(|&a, &b| learned[a].selection_loss().total_cmp(&learned[b].selection_loss()))
+        })
+        .collect()
+}
+
+/// Trains every learned model with `seeds` seeds each, in parallel (each training on one thread,
+/// so the numbers do not depend on the thread count). The validation flights: those of
+/// [`VALIDATION_FLIGHTS`] among the training flights, else the last training flight when there
+/// are several, else none (the last epoch is kept).
+fn train_learned(oe: &OutputError, train: &[Signals], seeds: u64) -> Result<Vec<Learned>> {
+    let names: Vec<&str> = train.iter().map(|s| s.name.as_str()).collect();
+    let mut validation: Vec<String> =
+        VALIDATION_FLIGHTS.iter().filter(|v| names.contains(v)).map(|v| v.to_string()).collect();
+    if validation.is_empty() && train.len() > 1 {
+        validation.push(train[train.len() - 1].name.clone());
+    }
+    let jobs: Vec<(Variant, u64)> =
+        Variant::ALL.iter().flat_map(|&v| (0..seeds).map(move |s| (v, s))).collect();
+    let t = Instant::now();
+    let learned = jobs
+        .par_iter()
+        .map(|&(variant, seed)| {
+            let cfg = MultiStepConfig {
+                variant,
+                seed,
+                validation_flights: validation.clone(),
+                ..Default::default()
+            };
+            let t = Instant::now();
+            let (model, report) = train_multistep(oe, train, &cfg)
+                .with_context(|| format!("training {} (seed {seed})", variant.name()))?;
+            Ok(Learned { variant, seed, model, report, seconds: t.elapsed().as_secs_f64() })
+        })
+        .collect::<Result<Vec<_>>>()?;
+    println!(
+        "\nlearned rotation on the multi-step loss ({} models, {:.1} s on {} threads; validation flights {:?}):",
+        learned.len(),
+        t.elapsed().as_secs_f64(),
+        rayon::current_num_threads(),
+        validation
+    );
+    for l in &learned {
+        let r = &l.report;
+        println!(
+            "  {:<16} seed {}: {} windows, {} parameters, {} epochs (kept {}, {:?}), validation loss {:.4} -> {:.4} (naive on the fitted windows: 1), {:.1} s",
+            l.variant.name(),
+            l.seed,
+            r.fit_windows,
+            r.params,
+            r.epochs,
+            r.best_epoch,
+            r.stop,
+            r.validation_initial,
+            r.validation_best,
+            l.seconds
+        );
+    }
+    Ok(learned)
+}
+
+/// Per learned model, the mean and range over its seeds of the ratios to naive at h = 50.
+fn spread_table(learned: &[Learned], scores: &[ModelScores], naive: &ModelScores) -> String {
+    let mut s = String::from(
+        "| model | seeds | position | velocity | rotation | body rate |\n| --- | --- | --- | --- | --- | --- |\n",
+    );
+    let base = naive.pooled.at(sysid::protocol::STEPS);
+    for v in Variant::ALL {
+        let ratios: Vec<[f64; 4]> = learned
+            .iter()
+            .zip(scores)
+            .filter(|(l, _)| l.variant == v)
+            .map(|(_, sc)| {
+                let e = sc.pooled.at(sysid::protocol::STEPS);
+                std::array::from_fn(|q| e[q] / base[q])
+            })
+            .collect();
+        if ratios.is_empty() {
+            continue;
+        }
+        let cells: Vec<String> = (0..4)
+            .map(|q| {
+                let xs: Vec<f64> = ratios.iter().map(|r| r[q]).collect();
+                let mean = xs.iter().sum::<f64>() / xs.len() as f64;
+                let (lo, hi) =
+                    xs.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| (a.min(x), b.max(x)));
+                format!("{mean:.3} ({lo:.3}-{hi:.3})")
+            })
+            .collect();
+        s += &format!("| {} | {} | {} |\n", v.name(), ratios.len(), cells.join(" | "));
+    }
+    s
+}
+
+/// Adds to each learned model's entry of the protocol's JSON every seed's validation loss and
+/// scores at h = 50, and the seed its row is.
+fn add_seeds_json(json: &mut serde_json::Value, learned: &[Learned], scores: &[ModelScores]) {
+    use serde_json::json;
+    let Some(models) = json["models"].as_array_mut() else { return };
+    for m in models {
+        let Some(v) = Variant::ALL.iter().find(|v| m["name"] == v.name()) else { continue };
+        let seeds: Vec<serde_json::Value> = learned
+            .iter()
+            .zip(scores)
+            .filter(|(l, _)| l.variant == *v)
+            .map(|(l, sc)| {
+                let e = sc.pooled.at(sysid::protocol::STEPS);
+                let h50: serde_json::Map<String, serde_json::Value> = sysid::protocol::QUANTITIES
+                    .iter()
+                    .zip(e)
+                    .map(|(q, x)| (q.to_string(), json!(x)))
+                    .collect();
+                json!({"seed": l.seed, "selection_loss": l.selection_loss(), "epochs": l.report.epochs,
+                       "best_epoch": l.report.best_epoch, "h50": h50})
+            })
+            .collect();
+        m["seeds"] = json!(seeds);
+        m["chosen_seed"] =
+            json!(chosen(learned).into_iter().find(|&i| learned[i].variant == *v).map(|i| learned[i].seed));
+    }
 }
 
 /// The protocol's scores as JSON: per model its start points, the mean errors at the protocol's

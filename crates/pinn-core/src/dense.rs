@@ -418,7 +418,11 @@ mod tests {
                 xp[i] += h;
                 xm[i] -= h;
                 let fd = (loss(&d, &p, &xp, rows, &c) - loss(&d, &p, &xm, rows, &c)) / (2.0 * h);
-                assert!((fd - dx[i]).abs() <= 1e-7 * (1.0 + fd.abs()), "{hidden:?} input {i}: fd {fd} vs {}", dx[i]);
+                assert!(
+                    (fd - dx[i]).abs() <= 1e-7 * (1.0 + fd.abs()),
+                    "{hidden:?} input {i}: fd {fd} vs {}",
+                    dx[i]
+                );
             }
         }
     }
