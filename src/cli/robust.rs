@@ -109,6 +109,12 @@ pub fn main(args: RobustArgs) -> Result<()> {
                 eprintln!("{} of {} flights", bar.position(), bar.length().unwrap_or(0));
             }
         }
+        StudyEvent::SetAside { file, message } => {
+            say(format!(
+                "warning: a kept record does not parse ({message}); set aside as {}, computed again",
+                file.display()
+            ));
+        }
     })?;
     bar.finish_and_clear();
     let wall_s = t0.elapsed().as_secs_f64();

@@ -133,6 +133,12 @@ fn run_ablate(args: AblateArgs) -> Result<()> {
             log(format!("{id}: {summary}"));
             bar.set_message(id);
         }
+        GridEvent::SetAside { file, message } => {
+            log(format!(
+                "warning: a kept record does not parse ({message}); set aside as {}, computed again",
+                file.display()
+            ));
+        }
     })?;
     bar.finish_and_clear();
     eprintln!(

@@ -75,6 +75,37 @@ pub fn read_json<T: serde::de::DeserializeOwned>(file: &Path) -> Result<T, ReadE
         .map_err(|e| ReadError::Corrupt { file: file.to_path_buf(), message: e.to_string() })
 }
 
+/// A kept record read on resume.
+#[derive(Debug)]
+pub enum Kept<T> {
+    /// It parses.
+    Record(T),
+    /// It did not parse (a truncated or garbled file): moved to `file` (`NAME.json.corrupt`, the
+    /// evidence kept out of the loaders' way) so that its unit is computed again.
+    SetAside {
+        /// Where it is now.
+        file: std::path::PathBuf,
+        /// The parser's message.
+        message: String,
+    },
+}
+
+/// Reads a record kept by an earlier run. With `resume`, a record that does not parse is set
+/// aside ([`Kept::SetAside`]); without, it is an error like any other.
+pub fn read_kept<T: serde::de::DeserializeOwned>(file: &Path, resume: bool) -> Result<Kept<T>, ReadError> {
+    match read_json(file) {
+        Ok(r) => Ok(Kept::Record(r)),
+        Err(ReadError::Corrupt { message, .. }) if resume => {
+            let mut aside = file.as_os_str().to_owned();
+            aside.push(".corrupt");
+            let aside = std::path::PathBuf::from(aside);
+            std::fs::rename(file, &aside).map_err(|e| with_path(e, "setting aside", file))?;
+            Ok(Kept::SetAside { file: aside, message })
+        }
+        Err(e) => Err(e),
+    }
+}
+
 /// The `.json` files of `dir`, sorted (none when it does not exist); hidden files, such as the
 /// temporaries of a killed writer, are skipped.
 pub fn json_files(dir: &Path) -> std::io::Result<Vec<std::path::PathBuf>> {

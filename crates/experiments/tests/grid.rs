@@ -87,6 +87,26 @@ fn one_or_two_threads_give_the_same_files_and_a_killed_grid_resumes() {
     after.retain(|k, _| !k.ends_with(".tmp"));
     assert_eq!(after, cb, "the resumed grid has the same results");
 
+    // A run record cut short on disk: set aside by name and only that run computed again.
+    let cut = a.join("runs").join("baseline-pidff-tuned.json");
+    let whole = std::fs::read(&cut).unwrap();
+    std::fs::write(&cut, &whole[..whole.len() / 3]).unwrap();
+    let events = Mutex::new(Vec::new());
+    let resumed =
+        ablate(&grid, &AblateOptions { resume: true, ..opts(&a, 1) }, &|e| events.lock().unwrap().push(e))
+            .unwrap();
+    assert_eq!(resumed.computed, ["baseline-pidff-tuned"]);
+    let aside = a.join("runs").join("baseline-pidff-tuned.json.corrupt");
+    assert!(
+        matches!(&events.lock().unwrap()[0], GridEvent::SetAside { file, .. } if *file == aside),
+        "{:?}",
+        events.lock().unwrap()
+    );
+    std::fs::remove_file(&aside).unwrap();
+    let mut after = contents(&a);
+    after.retain(|k, _| !k.ends_with(".tmp"));
+    assert_eq!(after, cb, "the record computed again is the same");
+
     // Another grid into the same directory is refused.
     let other = Grid::new(
         GridConfig::from_toml(&tiny().config().to_toml().replace("seeds = 2", "seeds = 1")).unwrap(),

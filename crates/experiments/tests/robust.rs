@@ -9,7 +9,8 @@ use std::path::{Path, PathBuf};
 
 use experiments::robust::report;
 use experiments::robust::{
-    ControllerId, FlightOutcome, ROBUST_TOML, RobustConfig, RobustOptions, Study, StudyError, load, run_study,
+    ControllerId, FlightOutcome, ROBUST_TOML, RobustConfig, RobustOptions, Study, StudyError, StudyEvent,
+    load, run_study,
 };
 use flight::conditions::{Conditions, ConditionsConfig, EstimatorKind};
 use flight::config::ExperimentConfig;
@@ -111,6 +112,38 @@ fn a_study_is_the_same_for_any_thread_count_and_resumes_after_a_kill() {
     assert_eq!(run_study(&study, &opts(&a, 2, true), &|_| {}).unwrap(), flights.len());
     std::fs::remove_file(a.join("flights").join(".x.json.1.0.tmp")).unwrap();
     assert_eq!(contents(&a), cb);
+
+    // A record cut short on disk (and the PINN's): refused by name, set aside, and only its
+    // units computed again, to the same bytes.
+    let cut = &flights[0];
+    let whole = std::fs::read(cut).unwrap();
+    std::fs::write(cut, &whole[..whole.len() / 2]).unwrap();
+    let pinn = std::fs::read_dir(a.join("pinns")).unwrap().next().unwrap().unwrap().path();
+    std::fs::write(&pinn, "{\"optimizer\": 7").unwrap();
+    let events = std::sync::Mutex::new(Vec::new());
+    let flown = run_study(&study, &opts(&a, 2, true), &|e| {
+        if let StudyEvent::SetAside { file, .. } = e {
+            events.lock().unwrap().push(file);
+        }
+    })
+    .unwrap();
+    assert_eq!(flown, 1);
+    let mut set_aside = events.into_inner().unwrap();
+    set_aside.sort();
+    let aside = |p: &PathBuf| PathBuf::from(format!("{}.corrupt", p.display()));
+    let mut expected = vec![aside(cut), aside(&pinn)];
+    expected.sort();
+    assert_eq!(set_aside, expected);
+    assert_eq!(std::fs::read(cut).unwrap(), whole);
+    for f in &expected {
+        std::fs::remove_file(f).unwrap();
+    }
+    assert_eq!(contents(&a), cb);
+    // Without --resume the same cut record is an error that names it.
+    std::fs::write(cut, &whole[..10]).unwrap();
+    let e = run_study(&study, &opts(&a, 1, false), &|_| {}).unwrap_err();
+    assert!(e.to_string().contains(&cut.display().to_string()), "{e}");
+    std::fs::write(cut, &whole).unwrap();
 
     // Another study into the same directory is refused.
     let other = Study::new(

@@ -346,6 +346,21 @@ impl TryFrom<RawVehicle> for Vehicle {
     type Error = DynamicsError;
 
     fn try_from(raw: RawVehicle) -> Result<Self, Self::Error> {
+        // What the chosen models ignore is still in the file: a non-finite number there is a
+        // corrupt file, not a value to drop.
+        let mut unused = Validator::new();
+        if raw.motor.model != MotorModelKind::SecondOrder {
+            unused.finite("motor.damping", raw.motor.damping);
+            if raw.motor.model == MotorModelKind::None {
+                unused.finite("motor.time_constant_s", raw.motor.time_constant_s);
+            }
+        }
+        if raw.drag.model == DragModelKind::None {
+            for (i, c) in raw.drag.coeff_n_per_m2_s2.iter().enumerate() {
+                unused.finite(&format!("drag.coeff_n_per_m2_s2[{i}]"), *c);
+            }
+        }
+        unused.finish()?;
         let motor = match raw.motor.model {
             MotorModelKind::None => MotorModel::None,
             MotorModelKind::FirstOrder => MotorModel::FirstOrder { tau_s: raw.motor.time_constant_s },

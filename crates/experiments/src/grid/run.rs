@@ -14,7 +14,7 @@ use flight::training::{SweepSettings, Training, sweep};
 use super::{Grid, GridConfig, GridError, Hyper, Shard, SweepKey, Unit};
 use crate::bench::{Bench, RunRow, no_stable_rate};
 use crate::replay::save_trajectory_csv;
-use crate::store::{json, json_files, read_json, write_bytes};
+use crate::store::{Kept, json, json_files, read_json, read_kept, write_bytes};
 
 /// The result file of a unit (`runs/ID.json`).
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -193,6 +193,13 @@ pub enum GridEvent {
         /// One line: the outcome.
         summary: String,
     },
+    /// A kept record did not parse: set aside as `file`, its run or sweep computed again.
+    SetAside {
+        /// Where the record is now (`NAME.json.corrupt`).
+        file: std::path::PathBuf,
+        /// The parser's message.
+        message: String,
+    },
 }
 
 /// What a grid did.
@@ -229,7 +236,14 @@ pub fn ablate(
     for unit in units {
         let file = runs_dir.join(format!("{}.json", unit.id()));
         if file.exists() {
-            let rec: RunRecord = read_json(&file)?;
+            let rec: RunRecord = match read_kept(&file, opts.resume)? {
+                Kept::Record(r) => r,
+                Kept::SetAside { file, message } => {
+                    progress(GridEvent::SetAside { file, message });
+                    todo.push(unit);
+                    continue;
+                }
+            };
             if rec.unit != unit {
                 return Err(GridError::Corrupt {
                     file,
@@ -248,11 +262,18 @@ pub fn ablate(
     let (mut have, mut need) = (BTreeMap::new(), Vec::new());
     for key in keys {
         let file = sweeps_dir.join(format!("{}.json", key.id()));
-        if file.exists() {
-            let rec: SweepRecord = read_json(&file)?;
-            have.insert(key, rec);
-        } else {
+        if !file.exists() {
             need.push(key);
+            continue;
+        }
+        match read_kept::<SweepRecord>(&file, opts.resume)? {
+            Kept::Record(rec) => {
+                have.insert(key, rec);
+            }
+            Kept::SetAside { file, message } => {
+                progress(GridEvent::SetAside { file, message });
+                need.push(key);
+            }
         }
     }
     progress(GridEvent::Start { sweeps: need.len(), runs: todo.len(), skipped });

@@ -12,7 +12,7 @@ use flight::pinn::{PinnController, PinnOptions};
 use flight::{Crash, CrashReason, fly_controller_in, fly_in};
 
 use crate::bench::{Bench, RunRow};
-use crate::store::{json, json_files, read_json, write_bytes};
+use crate::store::{Kept, json, json_files, read_json, read_kept, write_bytes};
 
 use super::{ControllerId, FlightOutcome, FlightRecord, FlightUnit, RobustConfig, Study, StudyError};
 
@@ -139,6 +139,13 @@ pub enum StudyEvent {
     },
     /// A flight finished.
     Flown,
+    /// A kept record did not parse: set aside as `file`, its unit computed again.
+    SetAside {
+        /// Where the record is now (`NAME.json.corrupt`).
+        file: PathBuf,
+        /// The parser's message.
+        message: String,
+    },
 }
 
 /// The training record of a study's PINN (`pinns/OPT.json`).
@@ -176,8 +183,15 @@ pub fn run_study(
             todo.push(unit);
             continue;
         }
-        // A kept record must be this unit's.
-        let rec: FlightRecord = read_json(&file)?;
+        // A kept record must be this unit's; one that does not parse is flown again.
+        let rec: FlightRecord = match read_kept(&file, opts.resume)? {
+            Kept::Record(r) => r,
+            Kept::SetAside { file, message } => {
+                progress(StudyEvent::SetAside { file, message });
+                todo.push(unit);
+                continue;
+            }
+        };
         let seed = study.config.study.base_seed + unit.seed_index as u64;
         let cond = &study.conditions[unit.condition].name;
         if rec.id != id || &rec.condition != cond || rec.controller != unit.controller || rec.seed != seed {
@@ -200,11 +214,16 @@ pub fn run_study(
         .map_err(|e| std::io::Error::other(e.to_string()))?;
     pool.install(|| {
         let kinds = &study.config.run.optimizers;
-        let need: Vec<RunOptimizer> = kinds
-            .iter()
-            .copied()
-            .filter(|k| !out.join("pinns").join(format!("{}.json", k.name())).exists())
-            .collect();
+        let mut need = Vec::new();
+        for &k in kinds {
+            let file = out.join("pinns").join(format!("{}.json", k.name()));
+            if !file.exists() {
+                need.push(k);
+            } else if let Kept::SetAside { file, message } = read_kept::<PinnRecord>(&file, opts.resume)? {
+                progress(StudyEvent::SetAside { file, message });
+                need.push(k);
+            }
+        }
         progress(StudyEvent::Training { train: need.len(), loaded: kinds.len() - need.len() });
         progress(StudyEvent::Flights { todo: todo.len(), skipped });
         let fly = |units: &[&FlightUnit], pinns: &[(ControllerId, PinnController)]| {
