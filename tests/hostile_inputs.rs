@@ -239,6 +239,14 @@ fn readers() -> Vec<Reader> {
             }),
         },
         Reader {
+            name: "network weights",
+            samples: vec![("a small trained-network file".to_string(), weights_sample())],
+            numbers_are_values: true,
+            parse: Box::new(|t| {
+                pinn_core::weights::from_text::<f32>(t, None).map(|_| ()).map_err(|e| e.to_string())
+            }),
+        },
+        Reader {
             name: "flight log",
             samples: sample(&[
                 "crates/flightlog/tests/data/nanobench_B2_circle_medium_rep1_lines176-745.csv",
@@ -252,6 +260,23 @@ fn readers() -> Vec<Reader> {
             }),
         },
     ]
+}
+
+/// A weights file of a small network with a hard initial condition (every line the format has).
+fn weights_sample() -> String {
+    use pinn_core::{Activation, Head, Mlp, MlpConfig};
+    let mlp = Mlp::new(MlpConfig {
+        hidden: vec![4, 3],
+        outputs: 2,
+        activation: Activation::Tanh,
+        fourier: 2,
+        horizon_s: 25.2,
+    })
+    .unwrap();
+    let head =
+        Head { scale: vec![2.0, 0.2], offset: vec![0.0, 11.772], hard_ic: Some((1.0, vec![0.5, -1.5])) };
+    let params: Vec<f32> = mlp.init(3);
+    pinn_core::weights::to_text(&mlp, &head, &params)
 }
 
 #[test]
@@ -339,4 +364,30 @@ fn a_gzipped_flight_log_cut_or_corrupted_is_an_error_and_no_panic() {
         }
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+#[test]
+fn a_weights_file_that_claims_a_huge_network_allocates_nothing_of_its_size() {
+    use pinn_core::{Activation, Mlp, MlpConfig};
+    // Three layers of 100,000 neurons: 2e10 parameters (80 GB of f32) claimed by a 1 kB file.
+    let cfg = MlpConfig {
+        hidden: vec![100_000; 3],
+        outputs: 2,
+        activation: Activation::Tanh,
+        fourier: 2,
+        horizon_s: 25.2,
+    };
+    let n = Mlp::new(cfg).unwrap().n_params();
+    let text = weights_sample();
+    let claimed: String = text
+        .lines()
+        .map(|l| match l.split_whitespace().next() {
+            Some("hidden") => "hidden 100000 100000 100000".to_string(),
+            Some("params") => format!("params {n}"),
+            _ => l.to_string(),
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    let e = pinn_core::weights::from_text::<f32>(&claimed, None).unwrap_err();
+    assert!(e.to_string().contains(&format!("of {n} parameters")), "{e}");
 }

@@ -130,7 +130,13 @@ pub fn from_text<F: Bits>(
         }
     };
     let bad = |line: usize, what: &str| WeightsError::Format { line, message: format!("cannot read {what}") };
-    let num = |line: usize, w: &str, what: &str| w.parse::<f64>().map_err(|_| bad(line, what));
+    // Every number of the file is finite: a NaN or an infinity is a corrupt file.
+    let num = |line: usize, w: &str, what: &str| {
+        w.parse::<f64>()
+            .ok()
+            .filter(|x| x.is_finite())
+            .ok_or_else(|| bad(line, &format!("{what} (finite numbers)")))
+    };
     let (line, v) = next("quadpinn-weights")?;
     if v != [FORMAT_VERSION.to_string()] {
         return Err(WeightsError::Format {
@@ -209,9 +215,12 @@ pub fn from_text<F: Bits>(
             message: format!("{count} parameters for a network of {}", mlp.n_params()),
         });
     }
-    let mut params = Vec::with_capacity(count);
+    // At most one parameter per 8 bytes of the file: a count the file cannot hold allocates
+    // nothing beyond its size before it is found short.
+    let mut params = Vec::with_capacity(count.min(text.len() / 8));
     for (line, l) in lines.by_ref().take(count) {
-        params.push(F::from_hex(l).ok_or(bad(line, "a parameter (hexadecimal bits)"))?);
+        let p = F::from_hex(l).filter(|p| fracgrad::Real::f64(*p).is_finite());
+        params.push(p.ok_or(bad(line, "a parameter (hexadecimal bits of a finite number)"))?);
     }
     if params.len() != count {
         return Err(WeightsError::Format {
