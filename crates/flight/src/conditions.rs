@@ -20,6 +20,7 @@
 //! same flight and another source's presence changes nothing else.
 
 use estimator::{Ekf, EkfConfig};
+use quad_dynamics::VehicleFaults;
 use quad_dynamics::sensors::{SensorFaults, Sensors, SensorsConfig};
 use quad_dynamics::{MotorModel, SimOptions, Vehicle, Wind, WindConfig};
 use serde::{Deserialize, Serialize};
@@ -117,6 +118,9 @@ pub struct ConditionsConfig {
     /// GNSS outages and jumps; `quad_dynamics::sensors::SensorFaults`): only with
     /// `estimator = "ekf"`.
     pub faults: SensorFaults,
+    /// Faults of the vehicle during the flight (a motor's loss of effectiveness, a slower motor,
+    /// battery sag; `quad_dynamics::VehicleFaults`), with either estimator.
+    pub vehicle_faults: VehicleFaults,
     /// A failsafe around the controller: when the estimate turns unhealthy (its position
     /// uncertainty above the bound) the flight lands (`control_pid::Landing`). Only with
     /// `estimator = "ekf"`.
@@ -340,6 +344,7 @@ impl Conditions {
             return Err(ConditionsError::Invalid(errors));
         }
         config.mismatch.apply(nominal).validate()?;
+        config.vehicle_faults.validate()?;
         // The wind is checked now (with a placeholder seed, over the options' duration); each
         // flight draws its own realisation, as long as the flight.
         wind_of(&config.wind, 0, sim.duration_s)?;
@@ -383,6 +388,12 @@ pub fn wind_of(
     flight_seed: u64,
     duration_s: f64,
 ) -> Result<Wind, quad_dynamics::DynamicsError> {
+    Wind::try_from(seeded(cfg, flight_seed, duration_s))
+}
+
+/// The config with its random winds' seeds moved by the flight's and a Dryden realisation
+/// covering the flight (a discrete gust's base wind likewise).
+fn seeded(cfg: &WindConfig, flight_seed: u64, duration_s: f64) -> WindConfig {
     let mut cfg = cfg.clone();
     match &mut cfg {
         WindConfig::Dryden { seed, duration_s: d, .. } => {
@@ -391,9 +402,10 @@ pub fn wind_of(
             *d = duration_s + 1.0;
         }
         WindConfig::Gusts { seed, .. } => *seed = seed.wrapping_add(flight_seed),
+        WindConfig::DiscreteGust { on, .. } => **on = seeded(on, flight_seed, duration_s),
         _ => {}
     }
-    Wind::try_from(cfg)
+    cfg
 }
 
 /// Dryden turbulence at `wind_speed_6m_m_s` with the other settings of `like` when it is a Dryden
@@ -401,7 +413,9 @@ pub fn wind_of(
 pub fn dryden_at(like: &WindConfig, wind_speed_6m_m_s: f64) -> WindConfig {
     use quad_dynamics::turbulence::{DEFAULT_ALTITUDE_M, DEFAULT_DURATION_S, DEFAULT_SAMPLE_S};
     match like {
-        WindConfig::Dryden { altitude_m, mean_m_s, duration_s, sample_s, seed, .. } => WindConfig::Dryden {
+        WindConfig::Dryden {
+            altitude_m, mean_m_s, duration_s, sample_s, seed, profile_heading_deg, ..
+        } => WindConfig::Dryden {
             severity: None,
             wind_speed_6m_m_s: Some(wind_speed_6m_m_s),
             altitude_m: *altitude_m,
@@ -410,6 +424,7 @@ pub fn dryden_at(like: &WindConfig, wind_speed_6m_m_s: f64) -> WindConfig {
             duration_s: *duration_s,
             sample_s: *sample_s,
             seed: *seed,
+            profile_heading_deg: *profile_heading_deg,
         },
         _ => WindConfig::Dryden {
             severity: None,
@@ -420,6 +435,7 @@ pub fn dryden_at(like: &WindConfig, wind_speed_6m_m_s: f64) -> WindConfig {
             duration_s: DEFAULT_DURATION_S,
             sample_s: DEFAULT_SAMPLE_S,
             seed: 0,
+            profile_heading_deg: None,
         },
     }
 }

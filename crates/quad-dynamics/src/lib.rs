@@ -37,6 +37,7 @@ pub mod sensors;
 pub mod sim;
 pub mod state;
 pub mod turbulence;
+pub mod vehicle_faults;
 pub mod wind;
 
 pub use error::{DynamicsError, FieldError};
@@ -52,4 +53,5 @@ pub use sim::{
 };
 pub use state::{QuadState, STATE_DIM, StateVector};
 pub use turbulence::{DrydenField, DrydenParams, DrydenScales, Severity};
+pub use vehicle_faults::VehicleFaults;
 pub use wind::{Wind, WindConfig};

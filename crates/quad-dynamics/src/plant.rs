@@ -34,6 +34,7 @@ use crate::mixer::Mixer;
 use crate::params::{MotorModel, Vehicle};
 use crate::rotation::{euler_rates_matrix, rotation_matrix};
 use crate::state::{StateVector, block, idx};
+use crate::vehicle_faults::VehicleFaults;
 use crate::wind::Wind;
 
 /// A continuous-time plant: a pure vector field `x' = f(t, x, u, d)`.
@@ -62,6 +63,8 @@ pub struct Quadcopter {
     inertia_inv: Vector3<f64>,
     /// Rotor hubs from the centre of mass, body FLU, m.
     rotor_arms: [Vector3<f64>; 4],
+    /// Faults during the flight (none by default).
+    faults: VehicleFaults,
 }
 
 impl Quadcopter {
@@ -73,7 +76,22 @@ impl Quadcopter {
             vehicle.motors[i].position_m + Vector3::new(0.0, 0.0, vehicle.motor_height_m)
                 - vehicle.com_offset_m
         });
-        Self { vehicle, mixer, inertia_inv, rotor_arms }
+        Self { vehicle, mixer, inertia_inv, rotor_arms, faults: VehicleFaults::default() }
+    }
+
+    /// The plant with `faults` during the flight ([`crate::vehicle_faults`]).
+    ///
+    /// # Errors
+    /// An invalid fault, named with its range.
+    pub fn with_faults(mut self, faults: VehicleFaults) -> Result<Self, crate::DynamicsError> {
+        faults.validate()?;
+        self.faults = faults;
+        Ok(self)
+    }
+
+    /// The faults during the flight.
+    pub fn faults(&self) -> &VehicleFaults {
+        &self.faults
     }
 
     /// The rotor hubs (centres of the rotor planes) from the centre of mass, body FLU, m:
@@ -148,7 +166,14 @@ impl Plant for Quadcopter {
     fn deriv(&self, t: f64, x: &StateVector, u: &RotorCommand, wind: &Wind) -> StateVector {
         let veh = &self.vehicle;
         let w = self.rotor_speeds(x, u);
-        let wrench: Vector4<f64> = self.mixer.wrench(&w);
+        let wrench: Vector4<f64> = if self.faults.is_none() {
+            self.mixer.wrench(&w)
+        } else {
+            // Thrust and torque go with the square of the speed: a factor f on them is the speed
+            // w sqrt(f) for the mixer.
+            let f = self.faults.thrust_factors(t);
+            self.mixer.wrench(&std::array::from_fn(|i| w[i] * f[i].sqrt()))
+        };
         let thrust = wrench[0];
         let torque = Vector3::new(wrench[1], wrench[2], wrench[3]);
 
@@ -181,19 +206,22 @@ impl Plant for Quadcopter {
         dx.fixed_rows_mut::<3>(idx::EULER).copy_from(&euler_dot);
         dx.fixed_rows_mut::<3>(idx::OMEGA).copy_from(&omega_dot);
         let cmd = self.clamp_command(u);
+        let slow =
+            if self.faults.slow_motors.is_empty() { [1.0; 4] } else { self.faults.time_constant_factors(t) };
         match veh.motor {
             MotorModel::None => {}
             MotorModel::FirstOrder { tau_s } => {
                 for i in 0..4 {
-                    dx[idx::ROTOR + i] = (cmd[i] - x[idx::ROTOR + i]) / tau_s;
+                    dx[idx::ROTOR + i] = (cmd[i] - x[idx::ROTOR + i]) / (tau_s * slow[i]);
                 }
             }
             MotorModel::SecondOrder { tau_s, zeta } => {
                 for i in 0..4 {
+                    let tau = tau_s * slow[i];
                     let wd = x[idx::ROTOR_RATE + i];
                     dx[idx::ROTOR + i] = wd;
                     dx[idx::ROTOR_RATE + i] =
-                        (cmd[i] - x[idx::ROTOR + i]) / (tau_s * tau_s) - 2.0 * zeta * wd / tau_s;
+                        (cmd[i] - x[idx::ROTOR + i]) / (tau * tau) - 2.0 * zeta * wd / tau;
                 }
             }
         }

@@ -12,7 +12,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::error::{DynamicsError, Validator};
+use crate::error::{DynamicsError, FieldError, Validator};
 use crate::turbulence::{
     self, DEFAULT_ALTITUDE_M, DEFAULT_DURATION_S, DEFAULT_SAMPLE_S, DrydenField, DrydenParams, Severity,
 };
@@ -84,7 +84,38 @@ pub enum WindConfig {
         /// Seed of the generator (default 0).
         #[serde(default)]
         seed: u64,
+        /// A mean wind from the low-altitude profile, blowing toward this heading (degrees from
+        /// world x toward y), added to `mean_m_s`: the speed at `altitude_m` of the logarithmic
+        /// profile `u(h) = u_6 ln(h / z0) / ln(6.096 / z0)` with `u_6` the wind speed at 6 m and
+        /// `z0` = 0.0457 m (MIL-HDBK-1797's 0.15 ft for flight phase C), `h` at least 2 z0.
+        #[serde(default)]
+        profile_heading_deg: Option<f64>,
     },
+    /// A discrete "1-cosine" gust on top of another wind (`on`, default still air): inside
+    /// `[start_s, start_s + duration_s]` the velocity gains
+    /// `amplitude_m_s (1 - cos(2 pi (t - start_s) / duration_s)) / 2`, rising to `amplitude_m_s`
+    /// at mid-gust and back to zero (the MIL-F-8785C discrete gust's shape in time).
+    DiscreteGust {
+        /// Start, s.
+        start_s: f64,
+        /// Length, s.
+        duration_s: f64,
+        /// Peak velocity, world ENU, m/s.
+        amplitude_m_s: [f64; 3],
+        /// The wind it rides on.
+        #[serde(default)]
+        on: Box<WindConfig>,
+    },
+}
+
+/// The roughness length of MIL-HDBK-1797's low-altitude wind profile (0.15 ft), m.
+pub const PROFILE_Z0_M: f64 = 0.0457;
+
+/// The mean wind speed at `altitude_m` of the low-altitude logarithmic profile for a wind of
+/// `speed_6m_m_s` at 6 m (20 ft): `u_6 ln(h / z0) / ln(6.096 / z0)`, `h` at least `2 z0`.
+pub fn profile_speed(speed_6m_m_s: f64, altitude_m: f64) -> f64 {
+    let h = altitude_m.max(2.0 * PROFILE_Z0_M);
+    speed_6m_m_s * (h / PROFILE_Z0_M).ln() / (6.096 / PROFILE_Z0_M).ln()
 }
 
 fn default_altitude() -> f64 {
@@ -127,6 +158,17 @@ pub enum Wind {
     },
     /// Dryden turbulence plus its mean wind (shared: cloning the wind does not copy the samples).
     Dryden(Arc<DrydenField>),
+    /// A discrete 1-cosine gust on another wind.
+    DiscreteGust {
+        /// The wind it rides on.
+        base: Box<Wind>,
+        /// Start, s.
+        start_s: f64,
+        /// Length, s.
+        duration_s: f64,
+        /// Peak, m/s.
+        amplitude: Vector3<f64>,
+    },
 }
 
 /// A sinusoid of a gust field: `amplitude sin(omega t + phase)`.
@@ -163,6 +205,15 @@ impl Wind {
                 v
             }
             Wind::Dryden(field) => field.velocity(t),
+            Wind::DiscreteGust { base, start_s, duration_s, amplitude } => {
+                let tau = t - start_s;
+                let gust = if (0.0..=*duration_s).contains(&tau) {
+                    amplitude * (0.5 * (1.0 - (std::f64::consts::TAU * tau / duration_s).cos()))
+                } else {
+                    Vector3::zeros()
+                };
+                base.velocity(t) + gust
+            }
         }
     }
 }
@@ -232,6 +283,7 @@ impl TryFrom<WindConfig> for Wind {
                 duration_s,
                 sample_s,
                 seed,
+                profile_heading_deg,
             } => {
                 let speed = match (severity, wind_speed_6m_m_s) {
                     (Some(s), None) => s.wind_speed_6m_m_s(),
@@ -254,11 +306,17 @@ impl TryFrom<WindConfig> for Wind {
                         w.unwrap_or(1.0)
                     }
                 };
+                let mut mean: Vector3<f64> = mean_m_s.into();
+                if let Some(h) = profile_heading_deg {
+                    v.finite("wind.profile_heading_deg", h);
+                    let u = profile_speed(speed, altitude_m);
+                    mean += Vector3::new(h.to_radians().cos(), h.to_radians().sin(), 0.0) * u;
+                }
                 let params = DrydenParams {
                     wind_speed_6m_m_s: speed,
                     altitude_m,
                     airspeed_m_s: airspeed_m_s.unwrap_or(speed),
-                    mean_m_s: mean_m_s.into(),
+                    mean_m_s: mean,
                     sample_s,
                 };
                 if let Err(DynamicsError::InvalidParams(errors)) = params.validate() {
@@ -269,6 +327,34 @@ impl TryFrom<WindConfig> for Wind {
                 turbulence::check_duration(&mut v, duration_s, sample_s);
                 std::mem::take(&mut v).finish()?;
                 Wind::dryden(&params, seed, duration_s)?
+            }
+            WindConfig::DiscreteGust { start_s, duration_s, amplitude_m_s, on } => {
+                v.check(start_s.is_finite() && start_s >= 0.0, "wind.start_s", start_s, "a finite time >= 0");
+                v.check(
+                    duration_s.is_finite() && duration_s > 0.0,
+                    "wind.duration_s",
+                    duration_s,
+                    "a finite duration > 0",
+                );
+                finite3(&mut v, "amplitude_m_s", &amplitude_m_s);
+                v.check(
+                    !matches!(*on, WindConfig::DiscreteGust { .. }),
+                    "wind.on",
+                    "a discrete gust",
+                    "a wind of another kind (one gust per wind)",
+                );
+                std::mem::take(&mut v).finish()?;
+                let base = Box::new(Wind::try_from(*on).map_err(|e| {
+                    match e {
+                        DynamicsError::InvalidParams(list) => DynamicsError::InvalidParams(
+                            list.into_iter()
+                                .map(|f| FieldError { name: f.name.replacen("wind.", "wind.on.", 1), ..f })
+                                .collect(),
+                        ),
+                        other => other,
+                    }
+                })?);
+                Wind::DiscreteGust { base, start_s, duration_s, amplitude: amplitude_m_s.into() }
             }
         };
         v.finish()?;
@@ -308,6 +394,38 @@ mod tests {
         let std = (s2 / n as f64 - mean * mean).sqrt();
         assert!((mean - 1.0).abs() < 0.05, "{mean}");
         assert!((std - 0.5).abs() < 0.05, "{std}");
+    }
+
+    #[test]
+    fn a_discrete_gust_is_the_one_minus_cosine_on_its_base_and_the_profile_is_logarithmic() {
+        let w = Wind::try_from(WindConfig::DiscreteGust {
+            start_s: 2.0,
+            duration_s: 1.0,
+            amplitude_m_s: [4.0, 0.0, -1.0],
+            on: Box::new(WindConfig::Constant { velocity_m_s: [0.5, 0.0, 0.0] }),
+        })
+        .unwrap();
+        let at = |t: f64| w.velocity(t);
+        assert_eq!(at(1.99), Vector3::new(0.5, 0.0, 0.0));
+        assert!((at(2.5) - Vector3::new(4.5, 0.0, -1.0)).norm() < 1e-12, "the peak at mid-gust");
+        assert!((at(2.25) - Vector3::new(2.5, 0.0, -0.5)).norm() < 1e-12, "half the peak a quarter in");
+        assert!((at(3.0) - Vector3::new(0.5, 0.0, 0.0)).norm() < 1e-12);
+        assert_eq!(at(3.01), Vector3::new(0.5, 0.0, 0.0));
+        // The profile: the 6 m speed at 6.096 m, ln(h / z0) below.
+        assert!((profile_speed(7.7, 6.096) - 7.7).abs() < 1e-12);
+        let h = 1.5;
+        let expect = 7.7 * (h / PROFILE_Z0_M).ln() / (6.096 / PROFILE_Z0_M).ln();
+        assert!((profile_speed(7.7, h) - expect).abs() < 1e-12 && expect < 7.7 * 0.75);
+        // A gust on a gust, and a bad base field, are named.
+        let e = Wind::try_from(WindConfig::DiscreteGust {
+            start_s: 0.0,
+            duration_s: 1.0,
+            amplitude_m_s: [1.0, 0.0, 0.0],
+            on: Box::new(WindConfig::Constant { velocity_m_s: [f64::NAN, 0.0, 0.0] }),
+        })
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("wind.on.velocity_m_s[0]"), "{e}");
     }
 
     #[test]

@@ -259,7 +259,7 @@ fn fly_loop<S: FnMut(f64, &StateVector) -> CascadeCommand>(
     start: impl FnOnce(&StateVector) -> S,
 ) -> Result<Flight, DynamicsError> {
     let flown = conditions.config.mismatch.apply(vehicle);
-    let plant = Quadcopter::new(flown);
+    let plant = Quadcopter::new(flown).with_faults(conditions.config.vehicle_faults.clone())?;
     let x0 = plant.hover_state(path.start());
     let latency_s = conditions.config.mismatch.latency_s;
     let opts = SimOptions { duration_s: path.duration(), latency_s, ..*opts };

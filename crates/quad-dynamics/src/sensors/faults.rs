@@ -6,6 +6,11 @@
 //!   probability, as a mislabelled marker does).
 //! * **GNSS**: outages (no fix inside a window) and multipath jumps (inside a window every fix
 //!   is offset by a fixed vector).
+//! * **IMU**: bias steps (from a time on, the gyro and the accelerometer read a further constant
+//!   bias, as after a shock or a temperature jump) and saturation (each axis clipped at the
+//!   sensor's range: readings at `+-range`, and the delta angle and delta velocity of an interval
+//!   at `+-range dt`, which is what a saturated IMU integrates when the true rate stays beyond the
+//!   range over the interval).
 //!
 //! Faults act on the fixes the sensor model has already drawn (so a flight's sensor noise is the
 //! same with and without them: a fault removes or moves a fix, it never shifts another fix's
@@ -20,7 +25,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
-use super::{GnssFix, PoseFix};
+use super::{GnssFix, ImuSample, PoseFix};
 use crate::error::{DynamicsError, Validator};
 
 /// A time window of a fault: from `start_s` for `duration_s`.
@@ -59,8 +64,22 @@ impl GnssJump {
     }
 }
 
-/// The faults of a flight's aiding sensors (`[conditions.faults]`); every field optional, the
-/// default is none.
+/// An IMU bias step: from `start_s` on, the readings carry these biases on top of the model's.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ImuBiasStep {
+    /// Start, s of flight time.
+    pub start_s: f64,
+    /// Gyro bias added, body FLU, rad/s.
+    #[serde(default)]
+    pub gyro_rad_s: [f64; 3],
+    /// Accelerometer bias added, body FLU, m/s^2.
+    #[serde(default)]
+    pub accel_m_s2: [f64; 3],
+}
+
+/// The faults of a flight's sensors (`[conditions.faults]`); every field optional, the default
+/// is none.
 ///
 /// ```toml
 /// [conditions.faults]
@@ -70,6 +89,9 @@ impl GnssJump {
 /// mocap_glitch_m = 0.03
 /// gnss_outages = [{ start_s = 5.0, duration_s = 10.0 }]
 /// gnss_jumps = [{ start_s = 12.0, duration_s = 3.0, offset_m = [3.0, -2.0, 0.0] }]
+/// imu_bias_steps = [{ start_s = 10.0, gyro_rad_s = [0.02, 0.0, 0.0], accel_m_s2 = [0.0, 0.3, 0.0] }]
+/// gyro_range_rad_s = 8.7       # 500 deg/s
+/// accel_range_m_s2 = 78.5      # 8 g
 /// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
@@ -86,6 +108,12 @@ pub struct SensorFaults {
     pub gnss_outages: Vec<FaultWindow>,
     /// GNSS multipath jumps.
     pub gnss_jumps: Vec<GnssJump>,
+    /// IMU bias steps.
+    pub imu_bias_steps: Vec<ImuBiasStep>,
+    /// Gyro range per axis, rad/s (0: unlimited).
+    pub gyro_range_rad_s: f64,
+    /// Accelerometer range per axis, m/s^2 (0: unlimited).
+    pub accel_range_m_s2: f64,
 }
 
 /// What the faults did in a flight (counted as they act).
@@ -101,6 +129,9 @@ pub struct FaultCounts {
     pub gnss_lost: usize,
     /// GNSS fixes offset by a jump (once per fix; overlapping jumps add their offsets).
     pub gnss_jumped: usize,
+    /// IMU samples with an axis clipped at its range.
+    #[serde(default)]
+    pub imu_saturated: usize,
 }
 
 impl SensorFaults {
@@ -153,7 +184,69 @@ impl SensorFaults {
             self.mocap_glitch_m,
             "a finite distance >= 0",
         );
+        for (i, b) in self.imu_bias_steps.iter().enumerate() {
+            v.check(
+                b.start_s.is_finite() && b.start_s >= 0.0,
+                &format!("faults.imu_bias_steps[{i}].start_s"),
+                b.start_s,
+                "a finite time >= 0",
+            );
+            for (name, xs) in [("gyro_rad_s", b.gyro_rad_s), ("accel_m_s2", b.accel_m_s2)] {
+                for (a, x) in xs.iter().enumerate() {
+                    v.finite(&format!("faults.imu_bias_steps[{i}].{name}[{a}]"), *x);
+                }
+            }
+        }
+        for (name, r) in
+            [("gyro_range_rad_s", self.gyro_range_rad_s), ("accel_range_m_s2", self.accel_range_m_s2)]
+        {
+            v.check(
+                r.is_finite() && r >= 0.0,
+                &format!("faults.{name}"),
+                r,
+                "a finite range >= 0 (0: unlimited)",
+            );
+        }
         v.finish()
+    }
+
+    /// The IMU sample after the faults: the bias steps that have started added (over the part of
+    /// the delta's interval after their start), then every axis clipped at its range.
+    pub(super) fn imu(&self, counts: &mut FaultCounts, mut s: ImuSample) -> ImuSample {
+        for b in self.imu_bias_steps.iter().filter(|b| s.t >= b.start_s) {
+            let (g, a) = (Vector3::from(b.gyro_rad_s), Vector3::from(b.accel_m_s2));
+            s.angular_rate += g;
+            s.specific_force += a;
+            if let Some(d) = &mut s.delta {
+                let on = (s.t - b.start_s).min(d.dt);
+                d.angle += g * on;
+                d.velocity += a * on;
+            }
+        }
+        let mut clipped = false;
+        let mut clip = |x: &mut Vector3<f64>, range: f64| {
+            if range > 0.0 {
+                for v in x.iter_mut() {
+                    if v.abs() > range {
+                        *v = v.clamp(-range, range);
+                        clipped = true;
+                    }
+                }
+            }
+        };
+        clip(&mut s.angular_rate, self.gyro_range_rad_s);
+        clip(&mut s.specific_force, self.accel_range_m_s2);
+        if let Some(d) = &mut s.delta {
+            clip(&mut d.angle, self.gyro_range_rad_s * d.dt);
+            clip(&mut d.velocity, self.accel_range_m_s2 * d.dt);
+        }
+        counts.imu_saturated += usize::from(clipped);
+        s
+    }
+
+    /// Whether any IMU fault is configured.
+    pub(super) fn has_imu(&self) -> bool {
+        !self.imu_bias_steps.is_empty() || self.gyro_range_rad_s > 0.0 || self.accel_range_m_s2 > 0.0
     }
 
     fn mocap_random(&self) -> bool {

@@ -44,7 +44,7 @@ mod faults;
 mod model;
 
 pub use config::{BaroConfig, GnssConfig, ImuConfig, MagConfig, MocapConfig, SensorsConfig};
-pub use faults::{FaultCounts, FaultWindow, GnssJump, SensorFaults};
+pub use faults::{FaultCounts, FaultWindow, GnssJump, ImuBiasStep, SensorFaults};
 pub use model::{DUE_EPS_S, ImuSigmas, MAX_RATE_HZ, SensorState, Sensors};
 
 use nalgebra::{UnitQuaternion, Vector3};

@@ -283,12 +283,13 @@ impl Sensors {
                 + dv_noise,
         });
         st.imu_prev = Some((r_bw, v_imu));
-        ImuSample {
+        let sample = ImuSample {
             t,
             specific_force: specific_force + accel_noise,
             angular_rate: omega + st.gyro_bias + gyro_noise,
             delta,
-        }
+        };
+        if self.faults.has_imu() { self.faults.imu(&mut st.fault_counts, sample) } else { sample }
     }
 
     /// Appends to `out` every aiding fix due at `t`, in the order motion capture, GNSS, barometer,
