@@ -124,10 +124,11 @@ def estimate_errors(flights):
             by_condition.setdefault(d["condition"], []).append(e)
         # Every flight on the filter, whatever its outcome: what the faults did, what it refused.
         counts = e.get("faults", {})
-        if any(counts.values()):
-            t = faults.setdefault(d["condition"], {"flights": 0, "refused": 0, **{k: 0 for k in counts}})
+        if any(counts.values()) or e["fixes_refused"] or e.get("gate_reopened", 0):
+            t = faults.setdefault(d["condition"], {"flights": 0, "refused": 0, "reopened": 0, **{k: 0 for k in counts}})
             t["flights"] += 1
             t["refused"] += e["fixes_refused"]
+            t["reopened"] += e.get("gate_reopened", 0)
             for k, v in counts.items():
                 t[k] += v
     print("The estimate against the truth (flights that did not crash):\n")
@@ -139,12 +140,13 @@ def estimate_errors(flights):
               f"| {1000 * mean('attitude_rms_rad'):.2f} |")
     print()
     if faults:
-        keys = ["mocap_occluded", "mocap_dropped", "mocap_glitched", "gnss_lost", "gnss_jumped"]
+        keys = ["mocap_occluded", "mocap_dropped", "mocap_glitched", "gnss_lost", "gnss_jumped", "imu_saturated"]
         print("What the faults did, summed over every flight on the filter (any outcome):\n")
-        print("| condition | flights | " + " | ".join(keys) + " | fixes refused |")
-        print("| --- |" + " --- |" * (len(keys) + 2))
+        print("| condition | flights | " + " | ".join(keys) + " | fixes refused | gate timeouts |")
+        print("| --- |" + " --- |" * (len(keys) + 3))
         for cond, t in faults.items():
-            print(f"| {cond} | {t['flights']} | " + " | ".join(f"{t.get(k, 0):,}" for k in keys) + f" | {t['refused']:,} |")
+            print(f"| {cond} | {t['flights']} | " + " | ".join(f"{t.get(k, 0):,}" for k in keys)
+                  + f" | {t['refused']:,} | {t['reopened']:,} |")
         print()
 
 

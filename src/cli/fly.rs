@@ -145,21 +145,27 @@ pub fn main(args: FlyArgs) -> Result<()> {
     );
     if let Some(e) = &flight.estimation {
         eprintln!(
-            "estimate (what the controller flew on) against the truth: position RMS {:.3e} m (max {:.3e}), attitude RMS {:.3e} rad; fixes applied {}, refused {}",
-            e.position_rms_m, e.position_max_m, e.attitude_rms_rad, e.fixes_applied, e.fixes_refused
+            "estimate (what the controller flew on) against the truth: position RMS {:.3e} m (max {:.3e}), attitude RMS {:.3e} rad; fixes applied {}, refused {}{}",
+            e.position_rms_m,
+            e.position_max_m,
+            e.attitude_rms_rad,
+            e.fixes_applied,
+            e.fixes_refused,
+            if e.gate_reopened > 0 { format!(" (the gate timed out {} times)", e.gate_reopened) } else { String::new() }
         );
     }
     if let Some(e) = &flight.estimation {
         let f = &e.faults;
-        if f.mocap_occluded + f.mocap_dropped + f.mocap_glitched + f.gnss_lost + f.gnss_jumped > 0 {
+        if f.mocap_occluded + f.mocap_dropped + f.mocap_glitched + f.gnss_lost + f.gnss_jumped + f.imu_saturated > 0 {
             eprintln!(
                 "sensor faults: motion capture {} occluded, {} dropped, {} glitched; GNSS {} lost, {} jumped; \
-                 the filter was unhealthy {:.2} s (largest position sigma {:.3} m)",
+                 IMU {} samples saturated; the filter was unhealthy {:.2} s (largest position sigma {:.3} m)",
                 f.mocap_occluded,
                 f.mocap_dropped,
                 f.mocap_glitched,
                 f.gnss_lost,
                 f.gnss_jumped,
+                f.imu_saturated,
                 e.unhealthy_s,
                 e.position_sigma_max_m
             );

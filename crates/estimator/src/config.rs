@@ -6,6 +6,7 @@
 //! accel_noise_density_m_s2_per_sqrt_hz = 4e-3
 //! mocap_position_sigma_m = 3.5e-3
 //! innovation_gate_probability = 0.9999   # absent = no gate
+//! gate_timeout_s = 0.5                    # absent = refused however long
 //! ```
 
 use quad_dynamics::sensors::SensorsConfig;
@@ -65,6 +66,12 @@ pub struct EkfConfig {
     /// quantile of this probability for the fix's dimension (Wilson–Hilferty). Absent (the
     /// default): no gate, every usable fix is applied.
     pub innovation_gate_probability: Option<f64>,
+    /// Gate timeout, s: once every fix of one sensor has been refused for longer than this, the
+    /// filter re-opens its belief in what that sensor corrects (those states' covariance back to
+    /// the initial sigmas, their cross-covariances zeroed: see docs/estimator.md, "Gate
+    /// timeout") and fuses the fix. PX4's EKF2 resets its states to a measurement refused for
+    /// longer than its timeouts likewise. Absent (the default): refused however long.
+    pub gate_timeout_s: Option<f64>,
     /// Health bound: the estimate is unhealthy while its position uncertainty
     /// `sqrt(trace P_pp)` (m, the 1-sigma radius) is above this (`EkfState::is_healthy`; what a
     /// failsafe watches when fixes stop). Absent (the default): always healthy.
@@ -92,6 +99,7 @@ impl Default for EkfConfig {
             mag_field_world: quad_dynamics::sensors::MagConfig::default().field_world,
             gravity_m_s2: 9.81,
             innovation_gate_probability: None,
+            gate_timeout_s: None,
             max_position_sigma_m: None,
         }
     }
@@ -175,6 +183,15 @@ impl EkfConfig {
         }
         if let Some(s) = self.max_position_sigma_m {
             c.positive("max_position_sigma_m", s);
+        }
+        if let Some(s) = self.gate_timeout_s {
+            c.positive("gate_timeout_s", s);
+            c.check(
+                self.innovation_gate_probability.is_some(),
+                "gate_timeout_s",
+                s,
+                "absent without innovation_gate_probability (nothing is refused without a gate)",
+            );
         }
         c.finish()
     }

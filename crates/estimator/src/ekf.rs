@@ -53,9 +53,19 @@ pub struct EkfState {
     covariance: ErrorMatrix,
     held: Option<ImuSample>,
     last_dt: f64,
+    /// Per sensor (motion capture, GNSS, barometer, magnetometer): the time of the first of the
+    /// fixes refused in a row, if the last was refused.
+    refused_since: [Option<f64>; 4],
+    /// Gate timeouts so far.
+    reopened: usize,
 }
 
 impl EkfState {
+    /// How many times the gate timed out (`EkfConfig::gate_timeout_s`) and the filter re-opened.
+    pub fn gate_reopened(&self) -> usize {
+        self.reopened
+    }
+
     /// Time of the state, s.
     pub fn t(&self) -> f64 {
         self.t
@@ -225,6 +235,8 @@ impl Ekf {
             covariance,
             held: None,
             last_dt: 0.0,
+            refused_since: [None; 4],
+            reopened: 0,
         }
     }
 
@@ -351,6 +363,32 @@ impl Ekf {
         Ok((gain(pht, chol.l_dirty()), nis))
     }
 
+    /// The gate's timeout: the filter no longer believes what it believed about the states this
+    /// sensor corrects (motion capture: all 15; GNSS: position, velocity, accelerometer bias;
+    /// barometer: their z; magnetometer: attitude and gyro bias). Their rows and columns of the
+    /// covariance are reset to the initial sigmas with no correlation, so the next fix pulls them
+    /// to itself and the correlations are learnt again (a bias step, say, that the filter's
+    /// random walk could not follow).
+    fn reopen(&self, st: &mut EkfState, sensor: usize) {
+        let all: Vec<usize> = (0..ERROR_DIM).collect();
+        let xyz = |b: usize| [b, b + 1, b + 2];
+        let states: Vec<usize> = match sensor {
+            0 => all,
+            1 => [xyz(err::POS), xyz(err::VEL), xyz(err::BA)].concat(),
+            2 => vec![err::POS + 2, err::VEL + 2, err::BA + 2],
+            _ => [xyz(err::ATT), xyz(err::BG)].concat(),
+        };
+        let init = self.initial_covariance();
+        for &i in &states {
+            for j in 0..ERROR_DIM {
+                st.covariance[(i, j)] = 0.0;
+                st.covariance[(j, i)] = 0.0;
+            }
+            st.covariance[(i, i)] = init[(i, i)];
+        }
+        st.reopened += 1;
+    }
+
     /// Injects the estimated error into the nominal state, `x = x (+) dx` (attitude
     /// `q Exp(dtheta)`), and resets the error to zero with the reset Jacobian
     /// `G = blockdiag(I, I, I - [dtheta / 2]x, I, I)`: `P = G P G^T`.
@@ -423,12 +461,38 @@ impl Estimator for Ekf {
     /// the fix's own `t` is not used). Motion capture: residual `(p_meas - p, Log(q^-1 q_meas))`,
     /// `H = [I 0 0 0 0; 0 0 I 0 0]`. GNSS: `(p_meas - p, v_meas - v)`, `H = [I 0 0 0 0; 0 I 0 0 0]`.
     /// Barometer: `z_meas - p_z`, `H = e_z^T` on the position.
+    /// Applies the fix (see the `correct_*` methods), behind the innovation gate. With a gate
+    /// timeout, a fix refused when every fix of its sensor has been refused for longer than the
+    /// timeout re-opens the filter ([`Ekf::reopen`]) and is fused.
     fn correct(&self, st: &mut EkfState, m: &Measurement) -> Correction {
-        match m {
+        let sensor = match m {
+            Measurement::Pose(_) => 0,
+            Measurement::Gnss(_) => 1,
+            Measurement::Baro(_) => 2,
+            Measurement::Mag(_) => 3,
+        };
+        let once = |st: &mut EkfState| match m {
             Measurement::Pose(f) => self.correct_pose(st, f),
             Measurement::Gnss(f) => self.correct_gnss(st, f),
             Measurement::Baro(f) => self.correct_baro(st, f),
             Measurement::Mag(f) => self.correct_mag(st, f),
+        };
+        let c = once(st);
+        match (c, self.config.gate_timeout_s) {
+            (Correction::Rejected { .. }, Some(timeout)) => {
+                let since = *st.refused_since[sensor].get_or_insert(m.t());
+                if m.t() - since <= timeout {
+                    return c;
+                }
+                self.reopen(st, sensor);
+                st.refused_since[sensor] = None;
+                once(st)
+            }
+            (Correction::Accepted { .. }, _) => {
+                st.refused_since[sensor] = None;
+                c
+            }
+            _ => c,
         }
     }
 

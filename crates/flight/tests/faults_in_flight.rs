@@ -189,3 +189,41 @@ fn the_failsafe_arms_at_the_first_healthy_tick_and_owns_the_health_bound() {
     let e = Conditions::new(cfg, &opts, &vehicle).unwrap_err().to_string();
     assert!(e.contains("conditions.ekf.max_position_sigma_m"), "{e}");
 }
+
+#[test]
+fn a_bias_step_locks_the_gated_filter_out_and_the_gate_timeout_lets_it_back_in() {
+    use quad_dynamics::sensors::ImuBiasStep;
+    // An accelerometer bias step of 0.5 m/s^2 at 2 s: the predicted position runs off faster than
+    // the filter's bias walk lets it follow, every fix after is beyond the gate, and without a
+    // timeout the filter never fuses one again.
+    let step = ImuBiasStep { start_s: 2.0, gyro_rad_s: [0.0; 3], accel_m_s2: [0.5, -0.5, 0.3] };
+    let faults = SensorFaults { imu_bias_steps: vec![step], ..SensorFaults::default() };
+    let vehicle = Vehicle::paper();
+    let opts = common::sim(200.0);
+    let run = |timeout: Option<f64>| {
+        let mut ekf = EkfConfig::matched(&SensorsConfig::indoor(), vehicle.gravity);
+        ekf.innovation_gate_probability = Some(0.9999);
+        ekf.gate_timeout_s = timeout;
+        let cfg = ConditionsConfig {
+            estimator: EstimatorKind::Ekf,
+            ekf: Some(ekf),
+            faults: faults.clone(),
+            ..Default::default()
+        };
+        let conditions = Conditions::new(cfg, &opts, &vehicle).unwrap();
+        let se3 = common::bundled("se3-realistic", &vehicle, opts.tick_hz);
+        fly_in(&se3, &vehicle, &Path::new(&common::circle()).unwrap(), &opts, &conditions, 3).unwrap()
+    };
+    let locked = run(None);
+    let e = locked.estimation.as_ref().unwrap();
+    assert!(e.position_max_m > 0.5 && e.fixes_refused > 100 && e.gate_reopened == 0, "{e:?}");
+    let back = run(Some(0.2));
+    let e = back.estimation.as_ref().unwrap();
+    assert!(back.crash.is_none(), "{:?}", back.crash);
+    assert!(e.gate_reopened >= 1 && e.position_max_m < 0.1 && e.position_rms_m < 0.02, "{e:?}");
+    // A timeout without a gate is refused by name.
+    let mut ekf = EkfConfig::matched(&SensorsConfig::indoor(), vehicle.gravity);
+    ekf.gate_timeout_s = Some(0.2);
+    let err = estimator::Ekf::new(ekf).unwrap_err().to_string();
+    assert!(err.contains("gate_timeout_s") && err.contains("innovation_gate_probability"), "{err}");
+}

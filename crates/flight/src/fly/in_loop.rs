@@ -31,6 +31,9 @@ pub struct EstimationErrors {
     /// positive definite) or its gate rejected: nothing is dropped silently.
     #[serde(default)]
     pub fixes_refused: usize,
+    /// Times the gate timed out and the filter re-opened (`EkfConfig::gate_timeout_s`).
+    #[serde(default)]
+    pub gate_reopened: usize,
     /// Time the estimate was unhealthy (its position uncertainty above the EKF's
     /// `max_position_sigma_m`), s.
     #[serde(default)]
@@ -156,6 +159,7 @@ impl Running<'_> {
             attitude_max_rad: self.max[1],
             fixes_applied: self.applied,
             fixes_refused: self.refused,
+            gate_reopened: self.filter.gate_reopened(),
             unhealthy_s: self.unhealthy_s,
             first_unhealthy_s: self.first_unhealthy_s,
             position_sigma_max_m: self.sigma_max,
