@@ -151,12 +151,23 @@ pub fn main(args: FlyArgs) -> Result<()> {
             e.attitude_rms_rad,
             e.fixes_applied,
             e.fixes_refused,
-            if e.gate_reopened > 0 { format!(" (the gate timed out {} times)", e.gate_reopened) } else { String::new() }
+            if e.gate_reopened > 0 {
+                format!(" (the gate timed out {} times)", e.gate_reopened)
+            } else {
+                String::new()
+            }
         );
     }
     if let Some(e) = &flight.estimation {
         let f = &e.faults;
-        if f.mocap_occluded + f.mocap_dropped + f.mocap_glitched + f.gnss_lost + f.gnss_jumped + f.imu_saturated > 0 {
+        if f.mocap_occluded
+            + f.mocap_dropped
+            + f.mocap_glitched
+            + f.gnss_lost
+            + f.gnss_jumped
+            + f.imu_saturated
+            > 0
+        {
             eprintln!(
                 "sensor faults: motion capture {} occluded, {} dropped, {} glitched; GNSS {} lost, {} jumped; \
                  IMU {} samples saturated; the filter was unhealthy {:.2} s (largest position sigma {:.3} m)",
