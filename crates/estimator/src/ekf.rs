@@ -463,7 +463,7 @@ impl Estimator for Ekf {
     /// Barometer: `z_meas - p_z`, `H = e_z^T` on the position.
     /// Applies the fix (see the `correct_*` methods), behind the innovation gate. With a gate
     /// timeout, a fix refused when every fix of its sensor has been refused for longer than the
-    /// timeout re-opens the filter ([`Ekf::reopen`]) and is fused.
+    /// timeout re-opens the filter (docs/estimator.md, "Gate timeout") and is fused.
     fn correct(&self, st: &mut EkfState, m: &Measurement) -> Correction {
         let sensor = match m {
             Measurement::Pose(_) => 0,

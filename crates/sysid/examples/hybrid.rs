@@ -18,8 +18,8 @@ use std::time::Instant;
 use fracgrad::{Adam, AdamConfig, AnyOptimizer, FracConfig, FracGd, FracKind};
 use pinn_core::Activation;
 use sysid::{
-    AccelModel, AttitudeMode, ConstantVelocity, FitOptions, HybridConfig, Nominal, SignalOptions, Signals,
-    TEST_FLIGHTS, TRAIN_FLIGHTS, evaluate, filtered_thrusts, identify, table, train_hybrid,
+    AccelModel, AttitudeMode, ConstantVelocity, FitOptions, HybridConfig, Nominal, Signals, TEST_FLIGHTS,
+    TRAIN_FLIGHTS, evaluate, filtered_thrusts, identify, table, train_hybrid,
 };
 
 type Res<T> = Result<T, Box<dyn std::error::Error>>;
@@ -27,16 +27,7 @@ type Res<T> = Result<T, Box<dyn std::error::Error>>;
 mod common;
 
 fn load(dir: &str, names: &[&str]) -> Res<Vec<Signals>> {
-    let opts = SignalOptions::default();
-    names
-        .iter()
-        .map(|name| {
-            let path = common::log_path(std::path::Path::new(dir), name);
-            let file = std::fs::File::open(&path).map_err(|e| format!("{}: {e}", path.display()))?;
-            Ok(Signals::read(name, std::io::BufReader::new(file), &opts)
-                .map_err(|e| format!("{}: {e}", path.display()))?)
-        })
-        .collect()
+    Ok(common::load_signals(std::path::Path::new(dir), names)?)
 }
 
 struct Args {

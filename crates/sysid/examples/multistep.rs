@@ -12,8 +12,8 @@ use std::time::Instant;
 
 use fracgrad::{Adam, AdamConfig, AnyOptimizer};
 use sysid::{
-    MultiStepConfig, OutputErrorOptions, Predictor, SignalOptions, Signals, TEST_FLIGHTS, TRAIN_FLIGHTS,
-    Variant, evaluate_protocol, fit_output_error, identify,
+    MultiStepConfig, OutputErrorOptions, Predictor, Signals, TEST_FLIGHTS, TRAIN_FLIGHTS, Variant,
+    evaluate_protocol, fit_output_error, identify,
 };
 
 type Res<T> = Result<T, Box<dyn std::error::Error>>;
@@ -21,16 +21,7 @@ type Res<T> = Result<T, Box<dyn std::error::Error>>;
 mod common;
 
 fn load(dir: &str, names: &[&str]) -> Res<Vec<Signals>> {
-    let opts = SignalOptions::default();
-    names
-        .iter()
-        .map(|name| {
-            let path = common::log_path(std::path::Path::new(dir), name);
-            let file = std::fs::File::open(&path).map_err(|e| format!("{}: {e}", path.display()))?;
-            Ok(Signals::read(name, std::io::BufReader::new(file), &opts)
-                .map_err(|e| format!("{}: {e}", path.display()))?)
-        })
-        .collect()
+    Ok(common::load_signals(std::path::Path::new(dir), names)?)
 }
 
 fn main() -> Res<()> {

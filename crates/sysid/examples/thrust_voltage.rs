@@ -7,21 +7,14 @@
 //! `cargo run --release -p sysid --example thrust_voltage -- [DATA_DIR]` (default
 //! the repository's data/nanobench).
 
-use sysid::{
-    AttitudeMode, FitOptions, SignalOptions, Signals, TEST_FLIGHTS, TRAIN_FLIGHTS, evaluate, identify, table,
-};
+use sysid::{AttitudeMode, FitOptions, Signals, TEST_FLIGHTS, TRAIN_FLIGHTS, evaluate, identify, table};
 mod common;
 
 /// Every flight of `names` from `dir`; a file that does not read stops the example.
 fn load(dir: &std::path::Path, names: &[&str]) -> Vec<Signals> {
-    names
-        .iter()
-        .map(|n| {
-            let f = std::fs::File::open(common::log_path(dir, n)).unwrap();
-            Signals::read(n, std::io::BufReader::new(f), &SignalOptions::default()).unwrap()
-        })
-        .collect()
+    common::load_signals(dir, names).unwrap()
 }
+
 fn main() {
     let dir = std::env::args().nth(1).map_or_else(common::default_dir, std::path::PathBuf::from);
     let (train, test) = (load(&dir, &TRAIN_FLIGHTS), load(&dir, &TEST_FLIGHTS));

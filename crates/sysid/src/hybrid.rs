@@ -304,35 +304,53 @@ fn standardisation<const D: usize>(v: &[f64]) -> ([f64; D], [f64; D]) {
     (mean, scale)
 }
 
-fn invalid(field: &'static str, value: impl std::fmt::Display, expected: &'static str) -> SysIdError {
+pub(crate) fn invalid(
+    field: &'static str,
+    value: impl std::fmt::Display,
+    expected: &'static str,
+) -> SysIdError {
     SysIdError::InvalidOption { field, value: value.to_string(), expected }
+}
+
+/// The training options every learned model of the crate has: the errors found (all of them).
+pub(crate) fn check_training(
+    hidden: &[usize],
+    batch: usize,
+    max_epochs: usize,
+    patience: usize,
+    validation_flights: &[String],
+    names: &[&str],
+) -> Vec<SysIdError> {
+    let mut errs = vec![];
+    if hidden.len() > MAX_LAYERS {
+        errs.push(invalid("hidden", format!("{hidden:?}"), "at most 8 hidden layers"));
+    }
+    if hidden.iter().any(|&w| w == 0 || w > MAX_WIDTH) {
+        errs.push(invalid("hidden", format!("{hidden:?}"), "widths in 1..=256"));
+    }
+    if !(1..=MAX_BATCH).contains(&batch) {
+        errs.push(invalid("batch", batch, "an integer in 1..=65536"));
+    }
+    if !(1..=MAX_EPOCHS).contains(&max_epochs) {
+        errs.push(invalid("max_epochs", max_epochs, "an integer in 1..=100000"));
+    }
+    if patience == 0 {
+        errs.push(invalid("patience", patience, "an integer >= 1"));
+    }
+    for v in validation_flights {
+        if !names.contains(&v.as_str()) {
+            errs.push(invalid("validation_flights", v, "the name of one of the training flights"));
+        }
+    }
+    errs
 }
 
 /// Checks every option and returns the errors found (all of them).
 fn check_config(cfg: &HybridConfig, names: &[&str]) -> Vec<SysIdError> {
-    let mut errs = vec![];
-    if cfg.hidden.len() > MAX_LAYERS {
-        errs.push(invalid("hidden", format!("{:?}", cfg.hidden), "at most 8 hidden layers"));
-    }
-    if cfg.hidden.iter().any(|&w| w == 0 || w > MAX_WIDTH) {
-        errs.push(invalid("hidden", format!("{:?}", cfg.hidden), "widths in 1..=256"));
-    }
-    if !(1..=MAX_BATCH).contains(&cfg.batch) {
-        errs.push(invalid("batch", cfg.batch, "an integer in 1..=65536"));
-    }
-    if !(1..=MAX_EPOCHS).contains(&cfg.max_epochs) {
-        errs.push(invalid("max_epochs", cfg.max_epochs, "an integer in 1..=100000"));
-    }
-    if cfg.patience == 0 {
-        errs.push(invalid("patience", cfg.patience, "an integer >= 1"));
-    }
+    let mut errs =
+        check_training(&cfg.hidden, cfg.batch, cfg.max_epochs, cfg.patience, &cfg.validation_flights, names);
     if !(cfg.angular_weight.is_finite() && cfg.angular_weight >= 0.0) {
         errs.push(invalid("angular_weight", cfg.angular_weight, "a finite number >= 0"));
-    }
-    for v in &cfg.validation_flights {
-        if !names.contains(&v.as_str()) {
-            errs.push(invalid("validation_flights", v, "the name of one of the training flights"));
-        }
     }
     errs
 }

@@ -69,9 +69,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use crate::error::SysIdError;
-use crate::hybrid::{
-    EpochLoss, HybridStop, MAX_BATCH, MAX_EPOCHS, MAX_LAYERS, MAX_WIDTH, VALIDATION_FLIGHTS,
-};
+use crate::hybrid::{EpochLoss, HybridStop, MAX_WIDTH, VALIDATION_FLIGHTS, check_training, invalid};
 use crate::models::{Accel, AccelModel, State, filtered_thrusts, roll_pitch_torques, yaw_combination};
 use crate::output_error::OutputError;
 use crate::protocol::{STEPS, start_points};
@@ -511,42 +509,18 @@ impl Problem<'_> {
     }
 }
 
-fn invalid(field: &'static str, value: impl std::fmt::Display, expected: &'static str) -> SysIdError {
-    SysIdError::InvalidOption { field, value: value.to_string(), expected }
-}
-
 fn check_config(cfg: &MultiStepConfig, names: &[&str]) -> Vec<SysIdError> {
-    let mut errs = vec![];
-    if cfg.hidden.len() > MAX_LAYERS {
-        errs.push(invalid("hidden", format!("{:?}", cfg.hidden), "at most 8 hidden layers"));
-    }
-    if cfg.hidden.iter().any(|&w| w == 0 || w > MAX_WIDTH) {
-        errs.push(invalid("hidden", format!("{:?}", cfg.hidden), "widths in 1..=256"));
-    }
-    if !(1..=MAX_BATCH).contains(&cfg.batch) {
-        errs.push(invalid("batch", cfg.batch, "an integer in 1..=65536"));
-    }
-    if !(1..=MAX_EPOCHS).contains(&cfg.max_epochs) {
-        errs.push(invalid("max_epochs", cfg.max_epochs, "an integer in 1..=100000"));
-    }
-    if cfg.patience == 0 {
-        errs.push(invalid("patience", cfg.patience, "an integer >= 1"));
-    }
+    let mut errs =
+        check_training(&cfg.hidden, cfg.batch, cfg.max_epochs, cfg.patience, &cfg.validation_flights, names);
     if !(1..=MAX_HISTORY).contains(&cfg.history_steps) {
         errs.push(invalid("history_steps", cfg.history_steps, "an integer in 1..=32"));
     }
     if cfg.stride == 0 {
         errs.push(invalid("stride", cfg.stride, "an integer >= 1"));
     }
-    if !(cfg.rotation_weight.is_finite() && cfg.rotation_weight >= 0.0) {
-        errs.push(invalid("rotation_weight", cfg.rotation_weight, "a finite number >= 0"));
-    }
-    if !(cfg.physics_weight.is_finite() && cfg.physics_weight >= 0.0) {
-        errs.push(invalid("physics_weight", cfg.physics_weight, "a finite number >= 0"));
-    }
-    for v in &cfg.validation_flights {
-        if !names.contains(&v.as_str()) {
-            errs.push(invalid("validation_flights", v, "the name of one of the training flights"));
+    for (field, w) in [("rotation_weight", cfg.rotation_weight), ("physics_weight", cfg.physics_weight)] {
+        if !(w.is_finite() && w >= 0.0) {
+            errs.push(invalid(field, w, "a finite number >= 0"));
         }
     }
     errs
