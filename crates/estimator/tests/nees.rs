@@ -2,7 +2,8 @@
 //! average NEES over the runs at several times and the pooled NIS of the fixes inside two-sided
 //! chi-square bounds (Wilson–Hilferty): indoors (IMU + motion capture) on a smooth motion with a
 //! constant body rate and on a brisk one whose body rates change all the time, and outdoors (IMU +
-//! GNSS + barometer + magnetometer) on the brisk one.
+//! GNSS + barometer + magnetometer) on the brisk one, and indoors with glitched fixes behind the
+//! innovation gate.
 //!
 //! Eleven statistics are checked (NEES of (p, v, att) and of all 15 states at five times, and the
 //! NIS), so each is held to the two-sided `1 - 0.05/11` bounds (Bonferroni): the family passes
@@ -17,7 +18,7 @@ use common::{G, IMU_HZ, Motion, fly};
 use estimator::chi2::average_chi_square_bounds;
 use estimator::{Correction, Ekf, EkfConfig, ErrorMatrix, ErrorVector, InitialBelief, Nominal};
 use nalgebra::Vector3;
-use quad_dynamics::sensors::{Sensors, SensorsConfig, rng};
+use quad_dynamics::sensors::{SensorFaults, Sensors, SensorsConfig, rng};
 use rand::RngExt;
 use rand_distr::StandardNormal;
 
@@ -54,17 +55,31 @@ struct Summary {
 }
 
 fn monte_carlo(runs: usize, seed0: u64, motion: Motion, sensors_cfg: SensorsConfig) -> Summary {
-    let sensors = Sensors::new(&sensors_cfg, IMU_HZ).unwrap();
+    monte_carlo_with(runs, seed0, motion, sensors_cfg, &SensorFaults::default(), None).0
+}
+
+/// [`monte_carlo`] with sensor faults and an innovation gate; also the fixes the gate refused.
+fn monte_carlo_with(
+    runs: usize,
+    seed0: u64,
+    motion: Motion,
+    sensors_cfg: SensorsConfig,
+    faults: &SensorFaults,
+    gate: Option<f64>,
+) -> (Summary, usize) {
+    let sensors = Sensors::new(&sensors_cfg, IMU_HZ).unwrap().with_faults(faults).unwrap();
     let cfg = EkfConfig {
         init_position_sigma_m: 0.05,
         init_velocity_sigma_m_s: 0.05,
         init_attitude_sigma_rad: 0.02,
+        innovation_gate_probability: gate,
         ..EkfConfig::matched(&sensors_cfg, G)
     };
     let ekf = Ekf::new(cfg).unwrap();
     let p0 = ekf.initial_covariance();
     let ticks = CHECK_TIMES_S.map(|t| (t * IMU_HZ).round() as usize);
     let mut s = Summary { nees9: [0.0; 5], nees15: [0.0; 5], nis: 0.0, dims: 0 };
+    let mut rejected = 0;
     for run in 0..runs {
         let seed = seed0 + run as u64;
         fly(
@@ -76,9 +91,13 @@ fn monte_carlo(runs: usize, seed0: u64, motion: Motion, sensors_cfg: SensorsConf
             |t| drawn_belief(t, &p0, seed),
             |step| {
                 for c in step.corrections {
-                    if let Correction::Accepted { nis, dim } = c {
-                        s.nis += nis;
-                        s.dims += dim;
+                    match c {
+                        Correction::Accepted { nis, dim } => {
+                            s.nis += nis;
+                            s.dims += dim;
+                        }
+                        Correction::Rejected { .. } => rejected += 1,
+                        Correction::Unusable { .. } => {}
                     }
                 }
                 if let Some(i) = ticks.iter().position(|&k| k == step.k) {
@@ -89,7 +108,7 @@ fn monte_carlo(runs: usize, seed0: u64, motion: Motion, sensors_cfg: SensorsConf
         );
     }
     s.nis /= s.dims as f64;
-    s
+    (s, rejected)
 }
 
 /// Prints the statistics with the per-check 95 % and the family-wise (Bonferroni) bounds and
@@ -147,6 +166,27 @@ fn nees_and_nis_within_chi_square_bounds_in_brisk_motion() {
 fn nees_and_nis_within_chi_square_bounds_outdoors() {
     let runs = 50;
     check(&monte_carlo(runs, 4000, Motion::brisk(), SensorsConfig::outdoor()), runs);
+}
+
+/// 50 flights of 4 s (seeds 5000..5049), indoors, brisk motion, 2 % of the motion-capture fixes
+/// glitched by 3 cm (about 9 sigma per axis) and the gate on (p = 0.9999): the gate refuses the
+/// outliers and the filter stays consistent, as without them (#25). The accepted fixes' NIS is
+/// the chi-square truncated at the 0.9999 quantile, whose mean is within 0.1 % of the untruncated
+/// one: inside the same bounds.
+#[test]
+fn with_glitches_and_the_gate_the_filter_stays_consistent() {
+    let runs = 50;
+    let faults =
+        SensorFaults { mocap_glitch_probability: 0.02, mocap_glitch_m: 0.03, ..SensorFaults::default() };
+    let (s, rejected) =
+        monte_carlo_with(runs, 5000, Motion::brisk(), SensorsConfig::indoor(), &faults, Some(0.9999));
+    // 100 Hz motion capture over 4 s: about 401 fixes a flight, 2 % glitched.
+    let expected = 0.02 * 401.0 * runs as f64;
+    assert!(
+        (rejected as f64 - expected).abs() < 4.0 * expected.sqrt() + 5.0,
+        "{rejected} refused, ~{expected} glitched"
+    );
+    check(&s, runs);
 }
 
 /// 2000 flights (seeds 100000..101999): run with `cargo test -p estimator --test nees -- --ignored`
