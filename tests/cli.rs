@@ -471,6 +471,10 @@ fn identify_runs_the_protocol_on_the_shipped_nanobench_flights() {
         json.to_str().unwrap(),
         "--seeds",
         "1",
+        "--svg",
+        dir.to_str().unwrap(),
+        "--model-out",
+        dir.join("model.json").to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let scores: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
@@ -500,6 +504,37 @@ fn identify_runs_the_protocol_on_the_shipped_nanobench_flights() {
     assert_eq!(models[4]["name"], "hybrid-ms");
     assert!(at50(4, "rotation_rad") < 0.95 * at50(3, "rotation_rad"));
     assert!(at50(4, "velocity_m_s") < at50(3, "velocity_m_s"));
+    // The figures and the model file, which `fly --model` flies (the learned Crazyflie has almost
+    // no pitch authority, docs/identification.md: the controllers crash on it, reported as such).
+    for f in ["protocol_horizons.svg", "protocol_flight.svg"] {
+        let svg = std::fs::read_to_string(dir.join(f)).unwrap();
+        assert!(svg.contains("<svg") && svg.matches("<polyline").count() > 10, "{f}");
+    }
+    let model = dir.join("model.json");
+    let read = |p: &PathBuf| std::fs::read_to_string(p).unwrap();
+    assert!(read(&model).contains("\"format\": \"quadpinn-flight-model\""));
+    let o = quadpinn(&[
+        "fly",
+        "--model",
+        model.to_str().unwrap(),
+        "--controller",
+        "configs/controllers/crazyflie/cf-se3-tuned.toml",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("flying the model hybrid-ms") && stderr(&o).contains("at its 100 Hz"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(String::from_utf8_lossy(&o.stdout).contains("| x |"));
+    // A corrupt model file is named with its field; a model and a vehicle at once are refused.
+    let bad = dir.join("bad.json");
+    std::fs::write(&bad, read(&model).replacen("\"history_steps\": 8", "\"history_steps\": 99", 1)).unwrap();
+    expect_error(
+        &["fly", "--model", bad.to_str().unwrap()],
+        &["model file", "network.history_steps", "1..=32"],
+    );
+    expect_error(&["fly", "--model", model.to_str().unwrap(), "--vehicle", "x.toml"], &["--vehicle"]);
 }
 
 #[test]

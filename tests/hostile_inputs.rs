@@ -247,6 +247,12 @@ fn readers() -> Vec<Reader> {
             }),
         },
         Reader {
+            name: "model file",
+            samples: vec![("a small learned Crazyflie model".to_string(), model_sample())],
+            numbers_are_values: true,
+            parse: Box::new(|t| sysid::FlightModel::from_json(t).map(|_| ()).map_err(|e| e.to_string())),
+        },
+        Reader {
             name: "flight log",
             samples: sample(&[
                 "crates/flightlog/tests/data/nanobench_B2_circle_medium_rep1_lines176-745.csv",
@@ -260,6 +266,46 @@ fn readers() -> Vec<Reader> {
             }),
         },
     ]
+}
+
+/// A model file (`sysid::plant`) with every part: the identified vehicle, the translation, the
+/// output-error rotation and a small network (2 tanh units, one step of history).
+fn model_sample() -> String {
+    use sysid::{
+        AxisModel, FlightModel, Identified, OutputError, Rotation, RotationalCoefficients, ThrustMap,
+    };
+    let raw: quad_dynamics::params::RawVehicle =
+        toml::from_str(&read("configs/vehicles/crazyflie-identified.toml")).unwrap();
+    let axis = |gain| AxisModel { gain, damping_1_s: 9.5, bias_rad_s2: -0.1, delay_steps: 3, rms_rad_s: 0.2 };
+    let oe = OutputError {
+        base: Identified {
+            mass_kg: 0.027,
+            thrust: ThrustMap::Polynomial { a: 0.045, b: -0.021, c: 0.0096 },
+            drag_h_kg_s: 0.0107,
+            drag_z_kg_s: 0.0005,
+            motor_tau_s: 0.0,
+            arm_length_m: 0.046,
+            rotational: RotationalCoefficients {
+                gain: nalgebra::Vector3::new(7460.0, 3521.0, 5.5),
+                gyro: nalgebra::Vector3::new(6.2, -0.37, -0.06),
+                bias_rad_s2: nalgebra::Vector3::new(-1.7, 0.9, -0.06),
+            },
+            pwm_full: 65535.0,
+        },
+        axes: [axis(930.0), axis(0.0), axis(5.4)],
+    };
+    let text =
+        FlightModel::new(Rotation::OutputError(oe), raw, 0.01, "hostile-input sample").unwrap().to_json();
+    // The network, written as a trained one would be: 7 inputs, 2 units, 3 outputs (25 weights).
+    let mut json: serde_json::Value = serde_json::from_str(&text).unwrap();
+    json["network"] = serde_json::json!({
+        "variant": "hybrid-ms", "hidden": [2], "activation": "tanh", "history_steps": 1,
+        "x_mean": [0.0, 0.1, -0.1, 1e-4, -2e-4, 3e-3, 0.26], "x_scale": [1.0, 1.2, 0.9, 1e-4, 1e-4, 2e-3, 0.01],
+        "params": (0..25).map(|i| 0.1 * (i as f64).sin()).collect::<Vec<_>>(),
+    });
+    let text = serde_json::to_string_pretty(&json).unwrap();
+    FlightModel::from_json(&text).expect("the sample is a valid model file");
+    text
 }
 
 /// A weights file of a small network with a hard initial condition (every line the format has).

@@ -20,8 +20,16 @@ pub struct FlyArgs {
     #[arg(long)]
     config: Option<PathBuf>,
     /// Vehicle parameters (TOML); default: the paper's vehicle (compiled in)
-    #[arg(long)]
+    #[arg(long, conflicts_with = "model")]
     vehicle: Option<PathBuf>,
+    /// Fly an identified or learned model instead of a vehicle: a model file written by
+    /// `quadpinn identify --model-out` (the controller is built for the model's vehicle; the
+    /// flight ticks at the model's rate, in the ideal world with --latency-s at most)
+    #[arg(long, conflicts_with_all = ["pinn_weights", "config_conditions", "estimator", "sensors", "turbulence", "mass_factor", "thrust_factor", "motor_slowdown"])]
+    model: Option<PathBuf>,
+    /// Controller rate, Hz (default: the config's [sim] tick_hz)
+    #[arg(long)]
+    tick_hz: Option<f64>,
     /// Extra command latency, s (conditions.mismatch.latency_s)
     #[arg(long)]
     latency_s: Option<f64>,
@@ -82,7 +90,22 @@ pub fn main(args: FlyArgs) -> Result<()> {
     use flight::AXES;
     use flight::config::{ExperimentConfig, STAR_TOML};
     use flight::trajectory::Path;
-    let vehicle = load_vehicle(&args.vehicle)?;
+    use quad_dynamics::SteppedPlant;
+    let model = match &args.model {
+        None => None,
+        Some(file) => {
+            let text =
+                std::fs::read_to_string(file).with_context(|| format!("reading {}", file.display()))?;
+            let m = sysid::FlightModel::from_json(&text)
+                .with_context(|| format!("model file {}", file.display()))?;
+            eprintln!("flying the model {} ({}) at its {} Hz", m.name(), m.provenance(), 1.0 / m.step_s());
+            Some(m)
+        }
+    };
+    let vehicle = match &model {
+        Some(m) => m.vehicle().clone(),
+        None => load_vehicle(&args.vehicle)?,
+    };
     let (cfg_text, cfg_name) = read_or_default(&args.config, ("configs/star.toml", STAR_TOML))?;
     let cfg =
         ExperimentConfig::from_toml(&cfg_text).with_context(|| format!("experiment config {cfg_name}"))?;
@@ -97,17 +120,23 @@ pub fn main(args: FlyArgs) -> Result<()> {
         ("configs/controllers/pid-reference.toml", control_pid::cascade::REFERENCE_PID_TOML)
     };
     let (ctl_text, ctl_name) = read_or_default(&args.controller, default_controller)?;
-    let opts = cfg.sim.options();
-    opts.validate().with_context(|| format!("experiment config {cfg_name}, [sim]"))?;
+    let mut opts = cfg.sim.options();
+    if let Some(hz) = args.tick_hz {
+        opts.tick_hz = hz;
+    } else if let Some(m) = &model {
+        opts.tick_hz = 1.0 / m.step_s();
+    }
+    opts.validate().with_context(|| format!("experiment config {cfg_name}, [sim] (and --tick-hz)"))?;
     let controller = control_pid::AnyController::from_toml(&ctl_text, &vehicle, 1.0 / opts.tick_hz)
         .with_context(|| format!("controller file {ctl_name}"))?;
     let conditions = fly_conditions(&args, &cfg, &opts, &vehicle)
         .with_context(|| format!("the flight's conditions (options and {cfg_name} [conditions])"))?;
     let start = Instant::now();
     let name = controller.name().to_string();
-    let flight = match &args.pinn_weights {
-        None => flight::fly_in(&controller, &vehicle, &path, &opts, &conditions, args.seed),
-        Some(file) => {
+    let flight = match (&args.pinn_weights, &model) {
+        (_, Some(m)) => flight::fly_stepped(&controller, m, &path, &opts, &conditions),
+        (None, None) => flight::fly_in(&controller, &vehicle, &path, &opts, &conditions, args.seed),
+        (Some(file), None) => {
             let Some(cascade) = controller.as_cascade().cloned() else {
                 bail!("controller file {ctl_name}: the PINN controller closes a cascade (a PID, FOPID or PID+FF file)");
             };

@@ -72,6 +72,11 @@ pub struct IdentifyArgs {
     /// models
     #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u64).range(0..=32))]
     seeds: u64,
+    /// Write the model file of the learned model with the lowest validation loss (any variant,
+    /// any seed; the output-error model with --seeds 0) on the identified vehicle here: a plant
+    /// that `quadpinn fly --model` flies (docs/identification.md, "The model as a plant")
+    #[arg(long)]
+    model_out: Option<PathBuf>,
 }
 
 fn load(path: &Path, opts: &SignalOptions) -> Result<Signals> {
@@ -104,8 +109,10 @@ pub fn main(args: IdentifyArgs) -> Result<()> {
     if train_paths.is_empty() {
         bail!("no flight log to fit: give LOG files or --nanobench DIR");
     }
-    if (args.json.is_some() || args.svg.is_some()) && test_paths.is_empty() {
-        bail!("`--json` and `--svg` score held-out logs: give --test LOG... or --nanobench DIR");
+    if (args.json.is_some() || args.svg.is_some() || args.model_out.is_some()) && test_paths.is_empty() {
+        bail!(
+            "`--json`, `--svg` and `--model-out` score held-out logs: give --test LOG... or --nanobench DIR"
+        );
     }
     if let Some(v) = args.vbat_v
         && !(v.is_finite() && v > 0.0)
@@ -250,6 +257,56 @@ pub fn main(args: IdentifyArgs) -> Result<()> {
             let path = dir.join("protocol_horizons.svg");
             write_bytes(&path, svg.as_bytes()).with_context(|| format!("writing {}", path.display()))?;
             println!("wrote {}", path.display());
+            let mut shown: Vec<Predictor<'_>> = vec![Predictor::ZeroRate(&id.model)];
+            shown.extend(oe.as_ref().map(|m| Predictor::Model(m)));
+            shown.extend(
+                chosen(&learned)
+                    .into_iter()
+                    .filter(|&i| learned[i].variant == Variant::Hybrid)
+                    .map(|i| Predictor::Model(&learned[i].model)),
+            );
+            let svg = prediction_figure(&test[0], &shown)?;
+            let path = dir.join("protocol_flight.svg");
+            write_bytes(&path, svg.as_bytes()).with_context(|| format!("writing {}", path.display()))?;
+            println!("wrote {}", path.display());
+        }
+        if let Some(path) = &args.model_out {
+            let Some(oe) = &oe else {
+                bail!("`--model-out`: no model to write (the training flights have no usable 0.5 s window)");
+            };
+            let best = (0..learned.len())
+                .min_by(|&a, &b| learned[a].selection_loss().total_cmp(&learned[b].selection_loss()));
+            let flights: Vec<&str> = train.iter().map(|s| s.name.as_str()).collect();
+            let (rotation, what) = match best {
+                Some(i) => (
+                    sysid::Rotation::MultiStep(learned[i].model.clone()),
+                    format!(
+                        "{} seed {} (validation loss {:.4}, the lowest of {} learned models)",
+                        learned[i].variant.name(),
+                        learned[i].seed,
+                        learned[i].selection_loss(),
+                        learned.len()
+                    ),
+                ),
+                None => (
+                    sysid::Rotation::OutputError(oe.clone()),
+                    "output-error (no learned model: --seeds 0)".into(),
+                ),
+            };
+            let provenance = format!(
+                "`quadpinn identify` at git {} from {} flights {flights:?}: {what}, on the identified vehicle",
+                git_revision(),
+                train.len()
+            );
+            let model = sysid::FlightModel::new(rotation, fit.vehicle.clone(), train[0].dt_s, &provenance)
+                .context("building the model file")?;
+            let text = model.to_json();
+            // What is written must read back to the same model.
+            if sysid::FlightModel::from_json(&text).context("the model file does not read back")? != model {
+                bail!("the model file does not read back to the same model");
+            }
+            write_bytes(path, text.as_bytes()).with_context(|| format!("writing {}", path.display()))?;
+            println!("wrote {} ({})", path.display(), model.name());
         }
     }
     println!(
@@ -445,6 +502,54 @@ fn protocol_json(scores: &[sysid::ModelScores]) -> serde_json::Value {
         })
         .collect();
     json!({ "protocol": "Busetto et al. 2026 (arXiv 2512.14450): 50-step open-loop rollouts", "models": models })
+}
+
+/// Seconds of the test flight [`prediction_figure`] shows, and between its start points.
+const FIGURE_WINDOW_S: f64 = 8.0;
+
+/// One held-out flight's measured position and attitude against the models' open-loop 0.5 s
+/// predictions (the protocol's rollouts) from its first valid start point and then from the
+/// first valid one at least 0.5 s after the previous, over the first [`FIGURE_WINDOW_S`] seconds from its first
+/// start point.
+fn prediction_figure(sig: &Signals, models: &[Predictor<'_>]) -> Result<String> {
+    use experiments::figures::{Segments, segments_figure};
+    let starts = sysid::protocol::start_points(sig);
+    let Some(&first) = starts.first() else { bail!("flight {}: no valid start point to draw", sig.name) };
+    let dt = sig.dt_s;
+    let last = (first + (FIGURE_WINDOW_S / dt) as usize).min(sig.len() - 1);
+    let quantity = |s: &sysid::State| -> [f64; 6] {
+        let (r, p, y) = s.attitude.euler_angles();
+        [s.position_m.x, s.position_m.y, s.position_m.z, r, p, y]
+    };
+    let measured: Vec<(f64, [f64; 6])> =
+        (first..=last).map(|k| (k as f64 * dt, quantity(&sig.state(k)))).collect();
+    let mut series = Vec::new();
+    for p in models {
+        let thrusts = match p {
+            Predictor::Naive => Vec::new(),
+            Predictor::ZeroRate(m) | Predictor::Model(m) => {
+                sysid::filtered_thrusts(*m, &sig.pwm, &sig.vbat_v, dt)
+            }
+        };
+        let mut segs = Vec::new();
+        // From the first valid start, the next valid start 0.5 s after each one.
+        let mut next = starts.iter().copied().peekable();
+        while let Some(k) = next.next().filter(|k| k + sysid::protocol::STEPS <= last) {
+            let mut seg = vec![(k as f64 * dt, quantity(&sig.state(k)))];
+            let pred = sysid::protocol::rollout(p, sig, &thrusts, k);
+            seg.extend(pred.iter().enumerate().map(|(j, s)| ((k + j + 1) as f64 * dt, quantity(s))));
+            segs.push(seg);
+            while next.next_if(|&s| s < k + sysid::protocol::STEPS).is_some() {}
+        }
+        series.push(Segments { name: p.name(), segments: segs });
+    }
+    let titles = ["x (m)", "y (m)", "z (m)", "roll (rad)", "pitch (rad)", "yaw (rad)"];
+    Ok(segments_figure(
+        &format!("{}, measured (black), 0.5 s predictions", sig.name),
+        &titles,
+        &measured,
+        &series,
+    )?)
 }
 
 /// The vehicle as TOML, headed by its provenance (logs, revision, where each field came from).

@@ -138,21 +138,23 @@ pub fn path_figure(path: &Path, series: &[Series<'_>]) -> Result<String, FigureE
 }
 
 /// One panel of a time-series figure: a title, an optional reference line (black) and one line
-/// per flight, in the order of the legend.
+/// per flight (or, for predictions, several disjoint pieces per series), in the order of the
+/// legend; the y axis spans everything drawn unless `y` fixes it.
 struct Panel {
     title: String,
     reference: Vec<(f64, f64)>,
-    lines: Vec<Vec<(f64, f64)>>,
+    lines: Vec<Vec<Vec<(f64, f64)>>>,
+    y: Option<std::ops::Range<f64>>,
 }
 
-/// Draws panels in a `rows x cols` grid over `[0, t_end]` (the x axis labelled `x_desc`), with the
+/// Draws panels in a `rows x cols` grid over `x` (the x axis labelled `x_desc`), with the
 /// legend in the first one.
 #[allow(clippy::too_many_arguments)]
 fn time_panels(
     figure: &'static str,
     size: (u32, u32),
     grid: (usize, usize),
-    t_end: f64,
+    x: std::ops::Range<f64>,
     x_desc: &str,
     y_label_px: u32,
     names: &[&str],
@@ -164,23 +166,29 @@ fn time_panels(
         let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
         root.fill(&WHITE).map_err(&e)?;
         for (k, (area, panel)) in root.split_evenly(grid).iter().zip(panels).enumerate() {
-            let y = range(panel.lines.iter().flatten().chain(&panel.reference).map(|p| p.1));
+            let y = panel.y.clone().unwrap_or_else(|| {
+                range(panel.lines.iter().flatten().flatten().chain(&panel.reference).map(|p| p.1))
+            });
             let mut chart = ChartBuilder::on(area)
                 .caption(panel.title, ("sans-serif", 16))
                 .margin(8)
                 .x_label_area_size(28)
                 .y_label_area_size(y_label_px)
-                .build_cartesian_2d(0f64..t_end, y)
+                .build_cartesian_2d(x.clone(), y)
                 .map_err(&e)?;
             chart.configure_mesh().x_desc(x_desc).draw().map_err(&e)?;
             if !panel.reference.is_empty() {
                 chart.draw_series(LineSeries::new(panel.reference, BLACK.stroke_width(1))).map_err(&e)?;
             }
-            for (i, (line, name)) in panel.lines.into_iter().zip(names).enumerate() {
+            for (i, (pieces, name)) in panel.lines.into_iter().zip(names).enumerate() {
                 let c = PALETTE[i % PALETTE.len()];
-                let drawn = chart.draw_series(LineSeries::new(line, c.stroke_width(1))).map_err(&e)?;
-                if k == 0 {
-                    drawn.label(*name).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c));
+                for (j, piece) in pieces.into_iter().enumerate() {
+                    let drawn = chart.draw_series(LineSeries::new(piece, c.stroke_width(1))).map_err(&e)?;
+                    if k == 0 && j == 0 {
+                        drawn
+                            .label(*name)
+                            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c));
+                    }
                 }
             }
             if k == 0 {
@@ -228,12 +236,13 @@ pub fn states_figure(path: &Path, model: &FlatModel, series: &[Series<'_>]) -> R
             reference: if k < 6 { reference.iter().map(|(t, d)| (*t, d[k])).collect() } else { Vec::new() },
             lines: series
                 .iter()
-                .map(|s| s.record.samples.iter().map(|x| (x.t, x.state[index[k]])).collect())
+                .map(|s| vec![s.record.samples.iter().map(|x| (x.t, x.state[index[k]])).collect()])
                 .collect(),
+            y: None,
         })
         .collect();
     let names: Vec<&str> = series.iter().map(|s| s.name).collect();
-    time_panels("the states figure", (1600, 1100), (4, 3), t_end, "t (s)", 55, &names, panels)
+    time_panels("the states figure", (1600, 1100), (4, 3), 0.0..t_end, "t (s)", 55, &names, panels)
 }
 
 /// The smallest error drawn by [`errors_figure`], m or rad.
@@ -275,12 +284,13 @@ pub fn errors_figure(path: &Path, model: &FlatModel, series: &[Series<'_>]) -> R
             reference: Vec::new(),
             lines: errors
                 .iter()
-                .map(|es| es.iter().map(|(t, v)| (*t, v[a].abs().max(ERROR_FLOOR).log10())).collect())
+                .map(|es| vec![es.iter().map(|(t, v)| (*t, v[a].abs().max(ERROR_FLOOR).log10())).collect()])
                 .collect(),
+            y: None,
         })
         .collect();
     let names: Vec<&str> = series.iter().map(|s| s.name).collect();
-    time_panels("the errors figure", (1600, 800), (2, 3), path.duration(), "t (s)", 60, &names, panels)
+    time_panels("the errors figure", (1600, 800), (2, 3), 0.0..path.duration(), "t (s)", 60, &names, panels)
 }
 
 /// Prediction error against horizon (the identification protocol's figure): one panel per
@@ -301,18 +311,65 @@ pub fn horizon_figure(
             reference: Vec::new(),
             lines: curves
                 .iter()
-                .map(|c| c.iter().enumerate().map(|(h, m)| ((h + 1) as f64 * dt_s * 1e3, m[q])).collect())
+                .map(|c| {
+                    vec![c.iter().enumerate().map(|(h, m)| ((h + 1) as f64 * dt_s * 1e3, m[q])).collect()]
+                })
                 .collect(),
+            y: None,
         })
         .collect();
     time_panels(
         "the horizon figure",
         (1000, 720),
         (2, 2),
-        steps as f64 * dt_s * 1e3,
+        0.0..steps as f64 * dt_s * 1e3,
         "horizon (ms)",
         60,
         names,
         panels,
     )
+}
+
+/// A series of disjoint pieces (a model's open-loop predictions from several start points).
+#[derive(Debug, Clone)]
+pub struct Segments {
+    /// Legend name.
+    pub name: String,
+    /// The pieces: `(t, six values)` in time order.
+    pub segments: Vec<Vec<(f64, [f64; 6])>>,
+}
+
+/// Six panels (`titles`) of a measured signal (black) against the pieces of every series (a
+/// model's predictions from several start points), over the measured signal's time span. The y
+/// axes follow the measured signal (widened by half its span on each side): a prediction that
+/// runs off leaves the panel instead of flattening the others. `caption` heads the first panel.
+pub fn segments_figure(
+    caption: &str,
+    titles: &[&str; 6],
+    measured: &[(f64, [f64; 6])],
+    series: &[Segments],
+) -> Result<String, FigureError> {
+    let e = err("the predictions figure");
+    let (Some(t0), Some(t1)) = (measured.first().map(|m| m.0), measured.last().map(|m| m.0)) else {
+        return Err(e("no measured samples"));
+    };
+    let panels = (0..6)
+        .map(|q| {
+            let r = range(measured.iter().map(|m| m.1[q]));
+            let half = (r.end - r.start) * 0.5;
+            Panel {
+                title: if q == 0 { format!("{caption}: {}", titles[q]) } else { titles[q].to_string() },
+                reference: measured.iter().map(|m| (m.0, m.1[q])).collect(),
+                lines: series
+                    .iter()
+                    .map(|s| {
+                        s.segments.iter().map(|seg| seg.iter().map(|p| (p.0, p.1[q])).collect()).collect()
+                    })
+                    .collect(),
+                y: Some(r.start - half..r.end + half),
+            }
+        })
+        .collect();
+    let names: Vec<&str> = series.iter().map(|s| s.name.as_str()).collect();
+    time_panels("the predictions figure", (1500, 800), (2, 3), t0..t1, "t (s)", 60, &names, panels)
 }

@@ -47,5 +47,6 @@ pub mod trajectory;
 pub use error::{ReplayError, RunError};
 pub use fly::{
     AXES, AxisErrors, Crash, CrashLimits, CrashReason, EstimationErrors, Flight, Metrics, Perturbation,
-    RotorUse, Tracker, desired_at, fly, fly_controller, fly_controller_in, fly_in, fly_with, is_clean,
+    RotorUse, Tracker, desired_at, fly, fly_controller, fly_controller_in, fly_in, fly_stepped, fly_with,
+    is_clean,
 };

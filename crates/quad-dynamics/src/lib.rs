@@ -36,6 +36,7 @@ pub mod rotation;
 pub mod sensors;
 pub mod sim;
 pub mod state;
+pub mod stepped;
 pub mod turbulence;
 pub mod vehicle_faults;
 pub mod wind;
@@ -52,6 +53,7 @@ pub use sim::{
     RotorSchedule, Sample, SimOptions, Tick, Trajectory, integrate_held, simulate, simulate_observed,
 };
 pub use state::{QuadState, STATE_DIM, StateVector};
+pub use stepped::{PlantRun, SteppedPlant, simulate_stepped};
 pub use turbulence::{DrydenField, DrydenParams, DrydenScales, Severity};
 pub use vehicle_faults::VehicleFaults;
 pub use wind::{Wind, WindConfig};

@@ -52,6 +52,9 @@ pub enum SysIdError {
     /// The hybrid model's training met a non-finite gradient.
     #[error("hybrid training {0}")]
     Diverged(fracgrad::Divergence),
+    /// A model file that cannot be read (syntax, format, version or structure).
+    #[error("model file: {0}")]
+    ModelFile(String),
     /// Resampling the log failed.
     #[error(transparent)]
     FlightLog(#[from] flightlog::FlightLogError),

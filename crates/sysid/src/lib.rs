@@ -101,6 +101,7 @@ pub mod lstsq;
 pub mod models;
 pub mod multistep;
 pub mod output_error;
+pub mod plant;
 pub mod protocol;
 pub mod signals;
 pub mod vehicle;
@@ -116,6 +117,7 @@ pub use models::{
 };
 pub use multistep::{MultiStep, MultiStepConfig, MultiStepReport, Variant, train_multistep};
 pub use output_error::{AxisModel, OutputError, OutputErrorOptions, fit_output_error};
+pub use plant::{FlightModel, Rotation};
 pub use protocol::{ModelScores, Predictor, Scores, evaluate_protocol};
 pub use signals::{LagOption, SignalOptions, Signals};
 pub use vehicle::{FieldSource, Source, VehicleFit, VehicleOptions, fit_options_for, to_vehicle};

@@ -9,14 +9,16 @@ pub use in_loop::EstimationErrors;
 pub use metrics::{AXES, AxisErrors, Metrics, RotorUse};
 
 use control_pid::{Cascade, CascadeCommand, Controller, FlatModel, FlatOutput, flat_state};
+use quad_dynamics::error::Validator;
 use quad_dynamics::rotation::{euler_from_rotation, wrap_angle};
 use quad_dynamics::state::{block, idx};
 use quad_dynamics::{
-    DynamicsError, Quadcopter, Rk4, SimOptions, StateVector, Trajectory, Vehicle, simulate_observed,
+    DynamicsError, Quadcopter, Rk4, SimOptions, StateVector, SteppedPlant, Trajectory, Vehicle,
+    VehicleFaults, WindConfig, simulate_observed, simulate_stepped,
 };
 use serde::{Deserialize, Serialize};
 
-use crate::conditions::Conditions;
+use crate::conditions::{Conditions, MismatchConfig};
 use crate::trajectory::Path;
 
 /// Perturbations of a flight, to check that gains do not rely on a perfect simulation.
@@ -247,6 +249,49 @@ where
     })
 }
 
+/// Flies `controller` (built for `plant.vehicle()`) along `path` on a stepped plant (an
+/// identified or learned model, `quad_dynamics::stepped`) from a hover at the path's start, one
+/// tick per model step (`opts.tick_hz` must be the model's rate). The model is the vehicle and
+/// has no wind input, so `conditions` may only add latency (rounded up to whole steps) and their
+/// crash limits; the errors are against the flatness reference of `plant.vehicle()`.
+///
+/// # Errors
+/// Conditions the model cannot fly (an estimator, wind, a mismatch, vehicle faults), each named;
+/// a tick rate other than the model's; [`DynamicsError::NonFinite`] when the model diverges.
+pub fn fly_stepped(
+    controller: &impl Tracker,
+    plant: &dyn SteppedPlant,
+    path: &Path,
+    opts: &SimOptions,
+    conditions: &Conditions,
+) -> Result<Flight, DynamicsError> {
+    let c = &conditions.config;
+    let mut v = Validator::new();
+    let why =
+        "the ideal world: a stepped (identified or learned) plant is the vehicle, in still air, read exactly";
+    v.check(conditions.in_loop.is_none(), "conditions.estimator", "ekf", format!("\"truth\" ({why})"));
+    v.check(c.wind == WindConfig::None, "conditions.wind", "set", format!("none ({why})"));
+    let latency_only = MismatchConfig { latency_s: c.mismatch.latency_s, ..MismatchConfig::default() };
+    v.check(c.mismatch == latency_only, "conditions.mismatch", "set", format!("latency_s only ({why})"));
+    v.check(
+        c.vehicle_faults == VehicleFaults::default(),
+        "conditions.vehicle_faults",
+        "set",
+        format!("none ({why})"),
+    );
+    v.finish()?;
+    let vehicle = plant.vehicle();
+    let x0 = Quadcopter::new(vehicle.clone()).hover_state(path.start());
+    let opts = SimOptions { duration_s: path.duration(), latency_s: c.mismatch.latency_s, ..*opts };
+    let mut state = controller.init(&x0);
+    let mut clipped_ticks = 0;
+    let record = simulate_stepped(plant, &x0, &opts, |t, x| {
+        finish(controller.update(&mut state, &path.at(t), x), &mut clipped_ticks)
+    })?;
+    let ticks = Ticks { clipped_ticks, failsafe_s: None, estimation: None };
+    Ok(assemble(record, vehicle, vehicle, path, &opts, conditions, None, ticks))
+}
+
 /// The closed loop: `start(x0)` makes the per-tick step `(t, measured state) -> command` from the
 /// first state. The plant flies `conditions`' flown vehicle; every controller was built for
 /// `vehicle`, and the errors are against the flatness reference of `vehicle`.
@@ -293,6 +338,33 @@ fn fly_loop<S: FnMut(f64, &StateVector) -> CascadeCommand>(
         };
         finish(cmd, &mut clipped_ticks)
     })?;
+    let estimation = estimator.map(|e| e.errors());
+    let ticks = Ticks { clipped_ticks, failsafe_s: taken_over.map(|(t, _)| t), estimation };
+    Ok(assemble(record, vehicle, plant.vehicle(), path, &opts, conditions, failsafe, ticks))
+}
+
+/// What the loop counted besides the record.
+struct Ticks {
+    clipped_ticks: usize,
+    failsafe_s: Option<f64>,
+    estimation: Option<EstimationErrors>,
+}
+
+/// The flight of a recorded loop: the errors against the flatness reference of `vehicle` (the
+/// controllers' vehicle), the crash and landing judged by `conditions`, the metrics (the rotors'
+/// use against `flown`'s limits).
+#[allow(clippy::too_many_arguments)]
+fn assemble(
+    record: Trajectory,
+    vehicle: &Vehicle,
+    flown: &Vehicle,
+    path: &Path,
+    opts: &SimOptions,
+    conditions: &Conditions,
+    failsafe: Option<&(control_pid::Landing, f64)>,
+    ticks: Ticks,
+) -> Flight {
+    let Ticks { clipped_ticks, failsafe_s, estimation } = ticks;
     let model = FlatModel::of(vehicle);
     let desired: Vec<[f64; 6]> = record.samples.iter().map(|s| desired_at(&model, path, s.t)).collect();
     let errors: Vec<[f64; 6]> = record
@@ -305,7 +377,6 @@ fn fly_loop<S: FnMut(f64, &StateVector) -> CascadeCommand>(
             std::array::from_fn(|a| if a >= 3 { wrap_angle(d[a] - got[a]) } else { d[a] - got[a] })
         })
         .collect();
-    let failsafe_s = taken_over.map(|(t, _)| t);
     // A landing abandons the reference: from the take-over on, the distance to it is no crash
     // limit (ground contact is judged by the touchdown below, the tilt as always).
     let mut crash = conditions.crash.first_crash(&record, &errors, failsafe_s);
@@ -327,9 +398,8 @@ fn fly_loop<S: FnMut(f64, &StateVector) -> CascadeCommand>(
         landed_s.map_or(record.samples.len(), |t| record.samples.iter().take_while(|s| s.t <= t).count());
     let dt = 1.0 / opts.tick_hz;
     let mut metrics = Metrics::from_errors(&errors[..end], dt);
-    metrics.rotors = RotorUse::of(&record.samples[..end], plant.vehicle(), dt, clipped_ticks);
-    let estimation = estimator.map(|e| e.errors());
-    Ok(Flight { record, desired, errors, clipped_ticks, metrics, crash, estimation, failsafe_s, landed_s })
+    metrics.rotors = RotorUse::of(&record.samples[..end], flown, dt, clipped_ticks);
+    Flight { record, desired, errors, clipped_ticks, metrics, crash, estimation, failsafe_s, landed_s }
 }
 
 /// A tick's command to the plant, counting the clipped ticks.
