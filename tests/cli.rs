@@ -203,9 +203,19 @@ fn run_writes_tables_config_and_trajectories() {
         "fig4_path.svg",
         "fig5_states.svg",
         "fig6_errors.svg",
+        "fig4_path-indoor-ekf-light.svg",
+        "fig6_errors-indoor-ekf-light.svg",
+        "summary.svg",
+        "index.html",
     ] {
         assert!(run.join(f).is_file(), "{f} missing in {}", run.display());
     }
+    // The report page: every figure inline, the tables, the provenance; no file of elsewhere.
+    let page = std::fs::read_to_string(run.join("index.html")).unwrap();
+    assert_eq!(page.matches("<figure").count(), 6, "summary, 2 x (path, errors), states");
+    assert_eq!(page.matches("<svg").count(), 6);
+    assert!(page.contains("<td>PID (pid-tuned)</td>") && page.contains("git revision"));
+    assert!(!page.contains("src=\"http") && !page.contains("href=\"http"), "the page needs no network");
     let csv = std::fs::read_to_string(run.join("metrics.csv")).unwrap();
     assert!(csv.lines().filter(|l| l.contains("PID (pid-tuned)")).count() == 12, "{csv}");
     // One thread gives the same numbers as two (the trainings in turn instead of side by side).

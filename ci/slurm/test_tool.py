@@ -113,6 +113,15 @@ class Normalisation(unittest.TestCase):
             "| model | - | x |\n| --- | - | --- |\n| PID | - | 0.2 |\n\n| a | b |\n| 1 | 2 |",
         )
 
+    def test_the_report_page_loses_its_time_column_only(self):
+        page = ('<table class="sortable">\n<thead><tr><th>model</th><th>time s</th><th>x</th></tr></thead>\n'
+                "<tbody>\n<tr><td>PID</td><td>1.5</td><td>0.2</td></tr>\n</tbody>\n</table>\n"
+                "<table><thead><tr><th>a</th></tr></thead>\n<tbody>\n<tr><td>7</td></tr>\n</tbody>\n</table>")
+        got = tool.html_without_time(page)
+        self.assertIn("<tr><td>PID</td><td>-</td><td>0.2</td></tr>", got)
+        self.assertIn("<tr><td>7</td></tr>", got)
+        self.assertEqual(tool.html_without_time(page.replace("1.5", "9.9")), got)
+
     def test_json_loses_its_wall_times_at_any_depth(self):
         with tempfile.TemporaryDirectory() as d:
             a = {"row": {"timing": {"train_s": 1}, "mae": 0.5}, "time_s": [1, 2], "k": [{"timing": 3, "v": 1}]}

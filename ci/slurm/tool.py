@@ -5,7 +5,7 @@ from the project's, and the comparisons of results under Slurm with results with
 
 Tested by ci/slurm/test_tool.py (python3 -m unittest discover -s ci/slurm), which ci/test runs.
 """
-import json, os, sys
+import json, os, re, sys
 
 def fail(msg):
     print(f"[slurm-test] {msg}", file=sys.stderr)
@@ -132,13 +132,33 @@ def md_without_time(text):
         out.append(line)
     return "\n".join(out)
 
+def html_without_time(text):
+    """Blanks the `time s` column of every table of a report page (experiments::html)."""
+    def table(m):
+        t = m.group(0)
+        heads = re.findall(r"<th>(.*?)</th>", t)
+        if "time s" not in heads:
+            return t
+        col = heads.index("time s")
+        def row(r):
+            cells = re.findall(r"<td>.*?</td>", r.group(0))
+            if len(cells) != len(heads):
+                return r.group(0)
+            cells[col] = "<td>-</td>"
+            return "<tr>" + "".join(cells) + "</tr>"
+        return re.sub(r"<tr>(?:<td>.*?</td>)+</tr>", row, t)
+    return re.sub(r"<table.*?</table>", table, text, flags=re.S)
+
 def grid_normalised(path, rel):
-    """A grid file as compared: JSON without its wall times, markdown without its time column."""
+    """A grid file as compared: JSON without its wall times, markdown and the report page without
+    their time column."""
     data = open(path, "rb").read()
     if rel.endswith(".json"):
         return json.dumps(strip(json.loads(data), {"timing", "time_s"}), sort_keys=True)
     if rel.endswith(".md"):
         return md_without_time(data.decode())
+    if rel.endswith(".html"):
+        return html_without_time(data.decode())
     return data
 
 def study_normalised(path, rel):

@@ -265,9 +265,65 @@ pub fn main(args: IdentifyArgs) -> Result<()> {
                     .filter(|&i| learned[i].variant == Variant::Hybrid)
                     .map(|i| Predictor::Model(&learned[i].model)),
             );
-            let svg = prediction_figure(&test[0], &shown)?;
+            let flight_svg = prediction_figure(&test[0], &shown)?;
             let path = dir.join("protocol_flight.svg");
-            write_bytes(&path, svg.as_bytes()).with_context(|| format!("writing {}", path.display()))?;
+            write_bytes(&path, flight_svg.as_bytes())
+                .with_context(|| format!("writing {}", path.display()))?;
+            println!("wrote {}", path.display());
+            // The page of the figures and the tables, self-contained.
+            use experiments::html::Block;
+            let mut blocks = vec![
+                Block::Table {
+                    caption: "The protocol: mean error norms, in brackets the ratio to naive".into(),
+                    markdown: sysid::protocol::table(&scores),
+                },
+                Block::Figure {
+                    file: "protocol_horizons.svg".into(),
+                    caption: "Mean error against horizon, per model and quantity".into(),
+                    svg,
+                },
+                Block::Figure {
+                    file: "protocol_flight.svg".into(),
+                    caption: format!(
+                        "{}: measured, and the models' 0.5 s open-loop predictions",
+                        test[0].name
+                    ),
+                    svg: flight_svg,
+                },
+                Block::Table {
+                    caption: "Per held-out flight, the ratios to naive at h = 50".into(),
+                    markdown: sysid::protocol::per_flight_table(&scores),
+                },
+            ];
+            if !learned.is_empty() {
+                blocks.push(Block::Table {
+                    caption: format!(
+                        "The learned models over their {} seeds: ratios to naive at h = 50",
+                        args.seeds
+                    ),
+                    markdown: spread_table(&learned, &seed_scores, &scores[0]),
+                });
+            }
+            let names = |s: &[Signals]| s.iter().map(|f| f.name.clone()).collect::<Vec<_>>().join(", ");
+            let provenance = [
+                ("training flights", names(&train)),
+                ("held-out flights", names(&test)),
+                ("guessed vehicle", guess_name.clone()),
+                (
+                    "learned models",
+                    format!("hybrid-ms, network-ms, physics-loss-ms; training seeds: {}", args.seeds),
+                ),
+                ("git revision", git_revision()),
+                ("start points", scores[0].pooled.starts.to_string()),
+            ];
+            let page = experiments::html::page(&experiments::html::Page {
+                title: "quadpinn identify: the identification protocol",
+                provenance: &provenance,
+                blocks: &blocks,
+                files: &[],
+            });
+            let path = dir.join("index.html");
+            write_bytes(&path, page.as_bytes()).with_context(|| format!("writing {}", path.display()))?;
             println!("wrote {}", path.display());
         }
         if let Some(path) = &args.model_out {

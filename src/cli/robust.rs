@@ -147,10 +147,32 @@ fn write_report(study: &Study, dir: &std::path::Path) -> Result<()> {
     write_bytes(&out.join("robustness.md"), md.as_bytes())?;
     write_bytes(&out.join("robustness.csv"), rep.csv().as_bytes())?;
     write_bytes(&out.join("robustness.json"), serde_json::to_string_pretty(&rep)?.as_bytes())?;
+    use experiments::html::Block;
+    let mut blocks: Vec<Block> = experiments::html::sections(&md, "Robustness")
+        .into_iter()
+        .map(|(caption, markdown)| Block::Table { caption, markdown })
+        .collect();
     for sw in report::sweeps(study) {
         let svg = rep.sweep_figure(&format!("sweep: {}", sw.name), sw.label, &sw.points)?;
-        write_bytes(&out.join(format!("sweep_{}.svg", experiments::store::slug(&sw.name))), svg.as_bytes())?;
+        let file = format!("sweep_{}.svg", experiments::store::slug(&sw.name));
+        write_bytes(&out.join(&file), svg.as_bytes())?;
+        blocks.push(Block::Figure { file, caption: format!("Sweep: {}", sw.name), svg });
     }
+    let provenance = [
+        ("conditions", conditions.len().to_string()),
+        ("controllers", study.controllers().len().to_string()),
+        ("seeds", cfg.study.seeds.to_string()),
+        ("flights", flights.len().to_string()),
+        ("git revision (the report)", super::git_revision()),
+    ];
+    let files = ["robustness.md", "robustness.csv", "robustness.json"].map(String::from);
+    let page = experiments::html::page(&experiments::html::Page {
+        title: "quadpinn robustness study",
+        provenance: &provenance,
+        blocks: &blocks,
+        files: &files,
+    });
+    write_bytes(&out.join("index.html"), page.as_bytes())?;
     print!("{md}");
     eprintln!("wrote {}", out.display());
     Ok(())

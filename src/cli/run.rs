@@ -141,42 +141,147 @@ config {cfg_name}, vehicle {vehicle_name}, seed {}, git {revision}
             write_bytes(&dir.join("weights").join(format!("{}.txt", slug(&r.model))), w.as_bytes())?;
         }
     }
-    write_figures(&dir, &cfg, &vehicle, &rows)?;
-    eprintln!("wrote {} in {:.1} s", dir.display(), t0.elapsed().as_secs_f64());
+    let figures = write_figures(&dir, &cfg, &vehicle, &rows)?;
+    // The report page, the figures inline: written last, when everything it shows exists. The
+    // summary and the MAE first (which controller flies best where), then the figures, then the
+    // other tables.
+    use experiments::html::Block;
+    let mut figures = figures
+        .into_iter()
+        .map(|(file, caption)| {
+            let svg = std::fs::read_to_string(dir.join(&file)).with_context(|| format!("reading {file}"))?;
+            Ok(Block::Figure { file, caption, svg })
+        })
+        .collect::<Result<Vec<_>>>()?
+        .into_iter();
+    let mut tables = experiments::html::sections(&table, "MAE").into_iter().map(|(h, markdown)| {
+        Block::Table { caption: format!("{h} of every row (click a header to sort)"), markdown }
+    });
+    let mut blocks: Vec<Block> = figures.next().into_iter().chain(tables.next()).collect();
+    blocks.extend(figures.chain(tables));
+    let mut files: Vec<String> =
+        ["summary.md", "metrics.csv", "metrics.json", "config.toml", "vehicle.toml"].map(String::from).into();
+    files.extend(
+        rows.iter().filter(|r| r.record.is_some()).map(|r| format!("trajectories/{}.csv", slug(&r.model))),
+    );
+    let title = format!("quadpinn run {started}");
+    let provenance = [
+        ("config", cfg_name.clone()),
+        ("vehicle", vehicle_name.clone()),
+        ("seed", cfg.run.seed.to_string()),
+        ("git revision", revision.clone()),
+        ("started (unix s)", started.to_string()),
+        ("wall time", format!("{:.1} s", t0.elapsed().as_secs_f64())),
+        ("conditions", "the ideal world, and the config's [conditions] (the condition column)".to_string()),
+    ];
+    let html = experiments::html::page(&experiments::html::Page {
+        title: &title,
+        provenance: &provenance,
+        blocks: &blocks,
+        files: &files,
+    });
+    write_text("index.html", &html)?;
+    eprintln!(
+        "wrote {} in {:.1} s (open {})",
+        dir.display(),
+        t0.elapsed().as_secs_f64(),
+        dir.join("index.html").display()
+    );
     Ok(())
 }
 
-/// Figures 4 (paths), 5 (states of the best PID-type and the best PINN flight) and 6-9 (errors).
+/// Figures 4 (paths) and 6-9 (errors) per condition, each with the best flight of each
+/// controller family (at most six series), 5 (states of the best PID-type and the best PINN
+/// flight of the ideal world) and the summary of every row; returns each file with its caption,
+/// in the order the report shows them.
 fn write_figures(
     dir: &Path,
     cfg: &flight::config::ExperimentConfig,
     vehicle: &Vehicle,
     rows: &[experiments::bench::RunRow],
-) -> Result<()> {
-    use experiments::figures::{Series, errors_figure, path_figure, states_figure};
+) -> Result<Vec<(String, String)>> {
+    use experiments::figures::{
+        Series, SummaryEntry, best_of_each_family, errors_figure, path_figure, states_figure, summary_figure,
+    };
     let path = flight::trajectory::Path::new(&cfg.trajectory)?;
     let model = control_pid::FlatModel::of(vehicle);
-    let flown: Vec<(&experiments::bench::RunRow, Series)> = rows
-        .iter()
-        .filter_map(|r| r.record.as_ref().map(|rec| (r, Series { name: r.model.as_str(), record: rec })))
-        .collect();
-    let all: Vec<Series> = flown.iter().map(|f| f.1).collect();
     let xy_mae =
         |r: &experiments::bench::RunRow| r.metrics.map_or(f64::INFINITY, |m| m.axes[0].mae + m.axes[1].mae);
-    let best = |pinn: bool| {
-        flown
-            .iter()
-            .filter(|f| f.0.model.starts_with("PINN") == pinn)
-            .min_by(|a, b| xy_mae(a.0).total_cmp(&xy_mae(b.0)))
-            .map(|f| f.1)
-    };
-    let pair: Vec<Series> = [best(false), best(true)].into_iter().flatten().collect();
-    for (name, svg) in [
-        ("fig4_path.svg", path_figure(&path, &all)?),
-        ("fig5_states.svg", states_figure(&path, &model, &pair)?),
-        ("fig6_errors.svg", errors_figure(&path, &model, &all)?),
-    ] {
-        write_bytes(&dir.join(name), svg.as_bytes())?;
+    // Best first, the crashed after every flight that did not crash.
+    let mut flown: Vec<(&experiments::bench::RunRow, Series)> = rows
+        .iter()
+        .filter_map(|r| {
+            r.record.as_ref().map(|rec| {
+                (r, Series { name: r.model.as_str(), record: rec, crash_s: r.crash.map(|c| c.t_s) })
+            })
+        })
+        .collect();
+    flown.sort_by(|a, b| {
+        (a.1.crash_s.is_some(), xy_mae(a.0))
+            .partial_cmp(&(b.1.crash_s.is_some(), xy_mae(b.0)))
+            .expect("not NaN: MAE or infinity")
+    });
+    let mut conditions: Vec<&str> = Vec::new();
+    for r in rows {
+        if !conditions.contains(&r.condition.as_str()) {
+            conditions.push(&r.condition);
+        }
     }
-    Ok(())
+    let mut figures = Vec::new();
+    let mut write = |name: String, caption: String, svg: String| -> Result<()> {
+        write_bytes(&dir.join(&name), svg.as_bytes())?;
+        figures.push((name, caption));
+        Ok(())
+    };
+    let summary: Vec<SummaryEntry> = rows
+        .iter()
+        .filter_map(|r| {
+            r.metrics.map(|m| SummaryEntry {
+                name: &r.model,
+                condition: &r.condition,
+                position_mae_m: m.position_mae(),
+                attitude_mae_rad: m.attitude_mae(),
+                crash_s: r.crash.map(|c| c.t_s),
+            })
+        })
+        .collect();
+    if !summary.is_empty() {
+        write(
+            "summary.svg".into(),
+            "Position and attitude MAE of every controller in every condition (log axes; a cross: crashed)"
+                .into(),
+            summary_figure(&summary)?,
+        )?;
+    }
+    for (k, cond) in conditions.iter().enumerate() {
+        let here: Vec<Series> = flown.iter().filter(|f| f.0.condition == *cond).map(|f| f.1).collect();
+        let shown = best_of_each_family(&here, 6);
+        if shown.is_empty() {
+            continue;
+        }
+        let suffix = if k == 0 { String::new() } else { format!("-{}", slug(cond)) };
+        let names: Vec<&str> = shown.iter().map(|s| s.name).collect();
+        write(
+            format!("fig4_path{suffix}.svg"),
+            format!("Paths, {cond}: the best of each family ({})", names.join(", ")),
+            path_figure(&path, &shown)?,
+        )?;
+        write(
+            format!("fig6_errors{suffix}.svg"),
+            format!("Errors against time, {cond}: the same flights"),
+            errors_figure(&path, &model, &shown)?,
+        )?;
+    }
+    let ideal: Vec<&(&experiments::bench::RunRow, Series)> =
+        flown.iter().filter(|f| Some(f.0.condition.as_str()) == conditions.first().copied()).collect();
+    let best = |pinn: bool| ideal.iter().find(|f| f.0.model.starts_with("PINN") == pinn).map(|f| f.1);
+    let pair: Vec<Series> = [best(false), best(true)].into_iter().flatten().collect();
+    if !pair.is_empty() {
+        write(
+            "fig5_states.svg".into(),
+            format!("States, {}: the best PID-type and the best PINN flight", conditions[0]),
+            states_figure(&path, &model, &pair)?,
+        )?;
+    }
+    Ok(figures)
 }

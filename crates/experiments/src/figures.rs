@@ -14,10 +14,26 @@ use flight::{AXES, desired_at};
 /// A flown trajectory with its name.
 #[derive(Debug, Clone, Copy)]
 pub struct Series<'a> {
-    /// Legend name.
+    /// Legend name (its family, the text before ` (`, picks the colour: [`family_color`]).
     pub name: &'a str,
     /// The flight.
     pub record: &'a Trajectory,
+    /// When the flight crashed, s: it is drawn up to then, marked there with a cross, and does
+    /// not set the axes.
+    pub crash_s: Option<f64>,
+}
+
+impl<'a> Series<'a> {
+    /// A flight that did not crash.
+    pub fn new(name: &'a str, record: &'a Trajectory) -> Self {
+        Series { name, record, crash_s: None }
+    }
+
+    /// The samples drawn: up to the crash.
+    fn drawn(&self) -> impl Iterator<Item = &'a quad_dynamics::Sample> + Clone {
+        let end = self.crash_s.unwrap_or(f64::INFINITY);
+        self.record.samples.iter().take_while(move |p| p.t <= end + 1e-9)
+    }
 }
 
 /// A figure that could not be drawn.
@@ -50,91 +66,225 @@ pub fn color(i: usize) -> RGBColor {
     PALETTE[i % PALETTE.len()]
 }
 
+/// The controller families and their colours, the same in every figure of the project (the
+/// family is the text of a row's name before ` (`: `PID (pid-tuned)` is a PID).
+pub const FAMILIES: [(&str, RGBColor); 7] = [
+    ("PID", RGBColor(31, 119, 180)),
+    ("FOPID", RGBColor(255, 127, 14)),
+    ("PID+FF", RGBColor(44, 160, 44)),
+    ("SE(3)", RGBColor(214, 39, 40)),
+    ("LQR", RGBColor(148, 103, 189)),
+    ("PINN", RGBColor(140, 86, 75)),
+    ("MPC", RGBColor(227, 119, 194)),
+];
+
+/// The family of a row's name (`PID (pid-tuned)` -> `PID`), if it is one of [`FAMILIES`].
+pub fn family(name: &str) -> Option<&'static str> {
+    let head = name.split(" (").next().unwrap_or(name);
+    let head = head.split(' ').next().unwrap_or(head);
+    FAMILIES.iter().find(|(f, _)| *f == head).map(|(f, _)| *f)
+}
+
+/// The PINN controllers' colours, by the optimizer in their name (`PINN (Adam)`).
+pub const PINN_OPTIMIZERS: [(&str, RGBColor); 5] = [
+    ("Adam", RGBColor(140, 86, 75)),
+    ("SGD", RGBColor(188, 189, 34)),
+    ("RLFGD", RGBColor(23, 190, 207)),
+    ("CFGD", RGBColor(0, 0, 128)),
+    ("GLFGD", RGBColor(255, 152, 150)),
+];
+
+/// Colours of the series that are no controller (models, sweeps): none of the controllers' nor
+/// black (the reference's and the measurements').
+const OTHERS: [RGBColor; 8] = [
+    RGBColor(127, 127, 127),
+    RGBColor(230, 171, 2),
+    RGBColor(0, 128, 128),
+    RGBColor(102, 166, 30),
+    RGBColor(166, 118, 29),
+    RGBColor(117, 112, 179),
+    RGBColor(231, 41, 138),
+    RGBColor(27, 158, 119),
+];
+
+/// The colour of a series, the same for a controller in every figure of the project: its
+/// family's ([`FAMILIES`]; a PINN by its optimizer, [`PINN_OPTIMIZERS`]), else the `fallback`-th
+/// of the colours of no controller.
+pub fn family_color(name: &str, fallback: usize) -> RGBColor {
+    match family(name) {
+        Some("PINN") => PINN_OPTIMIZERS
+            .iter()
+            .find(|(o, _)| name.contains(&format!("({o}")))
+            .map_or(FAMILIES[5].1, |(_, c)| *c),
+        Some(f) => FAMILIES.iter().find(|(g, _)| *g == f).expect("a family").1,
+        None => OTHERS[fallback % OTHERS.len()],
+    }
+}
+
+/// At most one series per family (the first given of each: callers pass them best first), the
+/// series of no family after them, at most `max` in all.
+pub fn best_of_each_family<'a>(series: &[Series<'a>], max: usize) -> Vec<Series<'a>> {
+    let mut seen: Vec<Option<&str>> = Vec::new();
+    let mut out = Vec::new();
+    for s in series {
+        let f = family(s.name);
+        if f.is_some() && seen.contains(&f) {
+            continue;
+        }
+        seen.push(f);
+        out.push(*s);
+        if out.len() == max {
+            break;
+        }
+    }
+    out
+}
+
+/// Size of the crash marks, pixels.
+const CROSS_PX: i32 = 6;
+
 fn err<E: std::fmt::Debug>(figure: &'static str) -> impl Fn(E) -> FigureError {
     move |e| FigureError { figure, message: format!("{e:?}") }
 }
 
-fn range(values: impl Iterator<Item = f64>) -> std::ops::Range<f64> {
-    let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
+/// The span of the finite `values`, padded by 5 %; `None` without a finite value.
+fn span(values: impl Iterator<Item = f64>) -> Option<std::ops::Range<f64>> {
+    let (lo, hi) = values
+        .filter(|v| v.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
+    if lo > hi {
+        return None;
+    }
     let pad = ((hi - lo) * 0.05).max(1e-9);
-    (lo - pad)..(hi + pad)
+    Some((lo - pad)..(hi + pad))
 }
 
-/// Figure 4: the xy path of every flight against the reference, up to 5.8 s, 12.4 s and 25.2 s,
-/// and the whole path in 3D (axes x, z up, y).
+/// [`span`], or `0..1` without a finite value (a figure of nothing still draws, and an axis is
+/// never infinite or NaN, on which the drawing library would not end).
+fn range(values: impl Iterator<Item = f64>) -> std::ops::Range<f64> {
+    span(values).unwrap_or(0.0..1.0)
+}
+
+/// Figure 4: the xy path of every flight against the reference, up to the paper's 5.8 s, 12.4 s
+/// and the end (for another duration than the star's 25.2 s, at the same fractions of it), and the
+/// whole path in 3D (axes x, z up, y). The axes follow the reference and the flights that did not
+/// crash (equal scales in x and y); a crashed flight is drawn up to its crash and marked there
+/// with a cross and its time.
 pub fn path_figure(path: &Path, series: &[Series<'_>]) -> Result<String, FigureError> {
     let e = err("the path figure");
+    let duration = path.duration();
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, (2000, 520)).into_drawing_area();
         root.fill(&WHITE).map_err(&e)?;
         let panels = root.split_evenly((1, 4));
         // The reference every 10 ms, once for the four panels.
-        let reference3: Vec<(f64, f64, f64)> =
-            (0..=2520).map(|k| path.at(k as f64 * 0.01).position).map(|p| (p.x, p.z, p.y)).collect();
+        let n_ref = (duration * 100.0).round() as usize;
+        let reference3: Vec<(f64, f64, f64)> = (0..=n_ref)
+            .map(|k| path.at((k as f64 * 0.01).min(duration)).position)
+            .map(|p| (p.x, p.z, p.y))
+            .collect();
         let reference: Vec<(f64, f64)> = reference3.iter().map(|&(x, _, y)| (x, y)).collect();
-        for (panel, t_end) in panels.iter().zip([5.8, 12.4, 25.2]) {
+        let kept = || series.iter().filter(|s| s.crash_s.is_none());
+        let xs = range(
+            reference.iter().map(|p| p.0).chain(kept().flat_map(|s| s.drawn().map(|p| p.state[idx::POS]))),
+        );
+        let ys = range(
+            reference
+                .iter()
+                .map(|p| p.1)
+                .chain(kept().flat_map(|s| s.drawn().map(|p| p.state[idx::POS + 1]))),
+        );
+        // Equal scales: the larger span, centred on each axis.
+        let half = 0.5 * (xs.end - xs.start).max(ys.end - ys.start) * 1.05;
+        let (cx, cy) = (0.5 * (xs.start + xs.end), 0.5 * (ys.start + ys.end));
+        let (xr, yr) = ((cx - half)..(cx + half), (cy - half)..(cy + half));
+        let ends = [5.8 / 25.2 * duration, 12.4 / 25.2 * duration, duration];
+        for (k, (panel, t_end)) in panels.iter().zip(ends).enumerate() {
             let mut chart = ChartBuilder::on(panel)
-                .caption(format!("xy path up to t = {t_end} s"), ("sans-serif", 18))
+                .caption(format!("xy path up to t = {t_end:.1} s"), ("sans-serif", 18))
                 .margin(10)
                 .x_label_area_size(35)
                 .y_label_area_size(45)
-                .build_cartesian_2d(-2.4f64..2.4, -2.4f64..2.4)
+                .build_cartesian_2d(xr.clone(), yr.clone())
                 .map_err(&e)?;
             chart.configure_mesh().x_desc("x (m)").y_desc("y (m)").draw().map_err(&e)?;
-            let upto = (t_end * 100.0) as usize;
+            let upto = ((t_end * 100.0).round() as usize).min(reference.len() - 1);
             chart
                 .draw_series(LineSeries::new(reference[..=upto].iter().copied(), BLACK.stroke_width(1)))
                 .map_err(&e)?
                 .label("reference")
                 .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK));
             for (i, s) in series.iter().enumerate() {
-                let c = PALETTE[i % PALETTE.len()];
-                let pts = s
-                    .record
-                    .samples
-                    .iter()
+                let c = family_color(s.name, i);
+                let pts: Vec<(f64, f64)> = s
+                    .drawn()
                     .take_while(|p| p.t <= t_end + 1e-9)
-                    .map(|p| (p.state[idx::POS], p.state[idx::POS + 1]));
+                    .map(|p| (p.state[idx::POS], p.state[idx::POS + 1]))
+                    .collect();
+                let label = match s.crash_s {
+                    Some(t) => format!("{} (crashed at {t:.2} s)", s.name),
+                    None => s.name.to_string(),
+                };
                 chart
-                    .draw_series(LineSeries::new(pts, c.stroke_width(2)))
+                    .draw_series(LineSeries::new(pts.iter().copied(), c.stroke_width(2)))
                     .map_err(&e)?
-                    .label(s.name)
+                    .label(label)
                     .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c));
+                if let Some(&last) = pts.last()
+                    && s.crash_s.is_some_and(|t| t <= t_end + 1e-9)
+                {
+                    chart.draw_series(std::iter::once(crash_mark(last, c))).map_err(&e)?;
+                }
             }
-            chart
-                .configure_series_labels()
-                .background_style(WHITE.mix(0.8))
-                .border_style(BLACK)
-                .draw()
-                .map_err(&e)?;
+            // The legend once, where the first panel's path is not yet.
+            if k == 0 {
+                chart
+                    .configure_series_labels()
+                    .position(SeriesLabelPosition::LowerRight)
+                    .background_style(WHITE)
+                    .border_style(BLACK)
+                    .draw()
+                    .map_err(&e)?;
+            }
         }
         // The whole flight in 3D: the paper's Figure 4 shows the path in space as well.
-        let zr = range(
+        // z at the scale of x and y: the path in space as it is, not its height noise magnified.
+        let zs = range(
             reference3
                 .iter()
                 .map(|p| p.1)
-                .chain(series.iter().flat_map(|s| s.record.samples.iter().map(|p| p.state[idx::POS + 2]))),
+                .chain(kept().flat_map(|s| s.drawn().map(|p| p.state[idx::POS + 2]))),
         );
+        let cz = 0.5 * (zs.start + zs.end);
+        let hz = half.max(0.5 * (zs.end - zs.start));
+        let zr = (cz - hz)..(cz + hz);
         let mut chart = ChartBuilder::on(&panels[3])
             .caption("path in space, whole flight", ("sans-serif", 18))
             .margin(10)
-            .build_cartesian_3d(-2.4f64..2.4, zr, -2.4f64..2.4)
+            .build_cartesian_3d(xr.clone(), zr.clone(), yr.clone())
             .map_err(&e)?;
         chart.configure_axes().draw().map_err(&e)?;
         chart.draw_series(LineSeries::new(reference3, BLACK.stroke_width(1))).map_err(&e)?;
+        let inside = |p: &(f64, f64, f64)| xr.contains(&p.0) && zr.contains(&p.1) && yr.contains(&p.2);
         for (i, s) in series.iter().enumerate() {
-            let c = PALETTE[i % PALETTE.len()];
-            let pts = s
-                .record
-                .samples
-                .iter()
-                .map(|p| (p.state[idx::POS], p.state[idx::POS + 2], p.state[idx::POS + 1]));
+            let c = family_color(s.name, i);
+            // A crashed flight in 3D up to where it leaves the box (3D charts do not clip).
+            let pts: Vec<(f64, f64, f64)> = s
+                .drawn()
+                .map(|p| (p.state[idx::POS], p.state[idx::POS + 2], p.state[idx::POS + 1]))
+                .take_while(inside)
+                .collect();
             chart.draw_series(LineSeries::new(pts, c.stroke_width(2))).map_err(&e)?;
         }
         root.present().map_err(&e)?;
     }
     Ok(svg)
+}
+
+/// A crash's mark: a cross at `at` (the legend gives the time).
+fn crash_mark(at: (f64, f64), c: RGBColor) -> Cross<(f64, f64), i32> {
+    Cross::new(at, CROSS_PX, c.stroke_width(3))
 }
 
 /// One panel of a time-series figure: a title, an optional reference line (black) and one line
@@ -148,7 +298,9 @@ struct Panel {
 }
 
 /// Draws panels in a `rows x cols` grid over `x` (the x axis labelled `x_desc`), with the
-/// legend in the first one.
+/// legend in the first one; series `i` in its family's colour ([`family_color`]). `crashes[i]`
+/// (absent: none) is the crash time of series `i`: its lines end there (the caller cuts them),
+/// a cross marks their last point, and they do not set the y axes.
 #[allow(clippy::too_many_arguments)]
 fn time_panels(
     figure: &'static str,
@@ -158,20 +310,27 @@ fn time_panels(
     x_desc: &str,
     y_label_px: u32,
     names: &[&str],
+    crashes: &[Option<f64>],
     panels: Vec<Panel>,
 ) -> Result<String, FigureError> {
+    let crashed = |i: usize| crashes.get(i).copied().flatten();
     let e = err(figure);
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
         root.fill(&WHITE).map_err(&e)?;
         for (k, (area, panel)) in root.split_evenly(grid).iter().zip(panels).enumerate() {
+            // The flights that did not crash and the reference set the axis; when every flight
+            // crashed and there is no reference, all of them do.
             let y = panel.y.clone().unwrap_or_else(|| {
-                range(panel.lines.iter().flatten().flatten().chain(&panel.reference).map(|p| p.1))
+                let kept = panel.lines.iter().enumerate().filter(|(i, _)| crashed(*i).is_none());
+                span(kept.flat_map(|(_, l)| l.iter().flatten()).chain(&panel.reference).map(|p| p.1))
+                    .unwrap_or_else(|| range(panel.lines.iter().flatten().flatten().map(|p| p.1)))
             });
             let mut chart = ChartBuilder::on(area)
                 .caption(panel.title, ("sans-serif", 16))
                 .margin(8)
+                .margin_right(24)
                 .x_label_area_size(28)
                 .y_label_area_size(y_label_px)
                 .build_cartesian_2d(x.clone(), y)
@@ -181,14 +340,22 @@ fn time_panels(
                 chart.draw_series(LineSeries::new(panel.reference, BLACK.stroke_width(1))).map_err(&e)?;
             }
             for (i, (pieces, name)) in panel.lines.into_iter().zip(names).enumerate() {
-                let c = PALETTE[i % PALETTE.len()];
+                let c = family_color(name, i);
+                let last = pieces.last().and_then(|p| p.last()).copied();
                 for (j, piece) in pieces.into_iter().enumerate() {
                     let drawn = chart.draw_series(LineSeries::new(piece, c.stroke_width(1))).map_err(&e)?;
                     if k == 0 && j == 0 {
+                        let label = match crashed(i) {
+                            Some(t) => format!("{name} (crashed at {t:.2} s)"),
+                            None => name.to_string(),
+                        };
                         drawn
-                            .label(*name)
+                            .label(label)
                             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c));
                     }
+                }
+                if let (true, Some(at)) = (crashed(i).is_some(), last) {
+                    chart.draw_series(std::iter::once(crash_mark(at, c))).map_err(&e)?;
                 }
             }
             if k == 0 {
@@ -236,13 +403,14 @@ pub fn states_figure(path: &Path, model: &FlatModel, series: &[Series<'_>]) -> R
             reference: if k < 6 { reference.iter().map(|(t, d)| (*t, d[k])).collect() } else { Vec::new() },
             lines: series
                 .iter()
-                .map(|s| vec![s.record.samples.iter().map(|x| (x.t, x.state[index[k]])).collect()])
+                .map(|s| vec![s.drawn().map(|x| (x.t, x.state[index[k]])).collect()])
                 .collect(),
             y: None,
         })
         .collect();
     let names: Vec<&str> = series.iter().map(|s| s.name).collect();
-    time_panels("the states figure", (1600, 1100), (4, 3), 0.0..t_end, "t (s)", 55, &names, panels)
+    let crashes: Vec<Option<f64>> = series.iter().map(|s| s.crash_s).collect();
+    time_panels("the states figure", (1600, 1100), (4, 3), 0.0..t_end, "t (s)", 55, &names, &crashes, panels)
 }
 
 /// The smallest error drawn by [`errors_figure`], m or rad.
@@ -257,9 +425,7 @@ pub fn errors_figure(path: &Path, model: &FlatModel, series: &[Series<'_>]) -> R
     let errors: Vec<Vec<(f64, [f64; 6])>> = series
         .iter()
         .map(|s| {
-            s.record
-                .samples
-                .iter()
+            s.drawn()
                 .enumerate()
                 .map(|(j, x)| {
                     if desired.get(j).is_none_or(|d| d.0 != x.t) {
@@ -290,7 +456,18 @@ pub fn errors_figure(path: &Path, model: &FlatModel, series: &[Series<'_>]) -> R
         })
         .collect();
     let names: Vec<&str> = series.iter().map(|s| s.name).collect();
-    time_panels("the errors figure", (1600, 800), (2, 3), 0.0..path.duration(), "t (s)", 60, &names, panels)
+    let crashes: Vec<Option<f64>> = series.iter().map(|s| s.crash_s).collect();
+    time_panels(
+        "the errors figure",
+        (1600, 800),
+        (2, 3),
+        0.0..path.duration(),
+        "t (s)",
+        60,
+        &names,
+        &crashes,
+        panels,
+    )
 }
 
 /// Prediction error against horizon (the identification protocol's figure): one panel per
@@ -326,6 +503,7 @@ pub fn horizon_figure(
         "horizon (ms)",
         60,
         names,
+        &[],
         panels,
     )
 }
@@ -349,9 +527,8 @@ pub fn segments_figure(
     measured: &[(f64, [f64; 6])],
     series: &[Segments],
 ) -> Result<String, FigureError> {
-    let e = err("the predictions figure");
     let (Some(t0), Some(t1)) = (measured.first().map(|m| m.0), measured.last().map(|m| m.0)) else {
-        return Err(e("no measured samples"));
+        return Err(FigureError { figure: "the predictions figure", message: "no measured samples".into() });
     };
     let panels = (0..6)
         .map(|q| {
@@ -371,5 +548,158 @@ pub fn segments_figure(
         })
         .collect();
     let names: Vec<&str> = series.iter().map(|s| s.name.as_str()).collect();
-    time_panels("the predictions figure", (1500, 800), (2, 3), t0..t1, "t (s)", 60, &names, panels)
+    time_panels("the predictions figure", (1500, 800), (2, 3), t0..t1, "t (s)", 60, &names, &[], panels)
+}
+
+/// One flight of a [`summary_figure`].
+#[derive(Debug, Clone, Copy)]
+pub struct SummaryEntry<'a> {
+    /// The controller (a row of the figure; its family picks the colour).
+    pub name: &'a str,
+    /// The condition (the marker's shape).
+    pub condition: &'a str,
+    /// Mean of the position axes' MAE, m.
+    pub position_mae_m: f64,
+    /// Mean of the attitude axes' MAE, rad.
+    pub attitude_mae_rad: f64,
+    /// When it crashed, s (a cross at the panel's right edge instead of a value).
+    pub crash_s: Option<f64>,
+}
+
+/// The summary of a result: per controller (one row each, in the order given) and condition
+/// (one marker shape each: a filled circle, a triangle, a bar), the position and the attitude MAE
+/// on log axes. A crashed flight is not a value: its condition's shape crossed out, in a column
+/// of its own at the right (one slot per condition) with its crash time; a flight without a
+/// finite error is left out. The key to the shapes is the line under the panels.
+pub fn summary_figure(entries: &[SummaryEntry<'_>]) -> Result<String, FigureError> {
+    let e = err("the summary figure");
+    let mut names: Vec<&str> = Vec::new();
+    let mut conditions: Vec<&str> = Vec::new();
+    for en in entries {
+        if !names.contains(&en.name) {
+            names.push(en.name);
+        }
+        if !conditions.contains(&en.condition) {
+            conditions.push(en.condition);
+        }
+    }
+    if names.is_empty() {
+        return Err(FigureError { figure: "the summary figure", message: "no flight to summarise".into() });
+    }
+    let rows = names.len() as i32;
+    let any_crash = entries.iter().any(|en| en.crash_s.is_some());
+    let height = 110 + 28 * names.len() as u32;
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (1400, height)).into_drawing_area();
+        root.fill(&WHITE).map_err(&e)?;
+        let (plots, key) = root.split_vertically(height - 30);
+        let panels = plots.split_evenly((1, 2));
+        type Quantity = fn(&SummaryEntry<'_>) -> f64;
+        let quantities: [(&str, Quantity); 2] = [
+            ("position MAE (m), mean of x, y, z", |en| en.position_mae_m),
+            ("attitude MAE (rad), mean of roll, pitch, yaw", |en| en.attitude_mae_rad),
+        ];
+        let shape = |c_i: usize, at: (f64, SegmentValue<i32>), row: i32, color: RGBColor, filled: bool| {
+            let style = if filled { color.filled() } else { color.stroke_width(2) };
+            let mark: DynElement<'static, SVGBackend, (f64, SegmentValue<i32>)> = match c_i % 3 {
+                0 => Circle::new(at, 6, style).into_dyn(),
+                1 => TriangleMarker::new(at, 7, style).into_dyn(),
+                _ => Rectangle::new(
+                    [(at.0 / 1.04, SegmentValue::Exact(row)), (at.0 * 1.04, SegmentValue::Exact(row + 1))],
+                    style,
+                )
+                .into_dyn(),
+            };
+            mark
+        };
+        for (q, (panel, (title, value))) in panels.iter().zip(quantities).enumerate() {
+            let flown = entries.iter().filter(|en| en.crash_s.is_none()).map(value);
+            let (lo, hi) = flown
+                .filter(|v| v.is_finite() && *v > 0.0)
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
+            let (lo, hi) = if lo.is_finite() { (lo / 2.0, hi * 2.0) } else { (1e-6, 1.0) };
+            // The crash column: one and a half decades beyond the largest value.
+            let top = if any_crash { hi * 10f64.powf(1.5) } else { hi };
+            let slot = |c_i: usize| hi * 10f64.powf(0.25 + 0.5 * (c_i % 3) as f64);
+            let mut chart = ChartBuilder::on(panel)
+                .caption(title, ("sans-serif", 18))
+                .margin(12)
+                .x_label_area_size(35)
+                .y_label_area_size(if q == 0 { 190 } else { 10 })
+                .build_cartesian_2d((lo..top).log_scale(), (0..rows - 1).into_segmented())
+                .map_err(&e)?;
+            let label = |v: &SegmentValue<i32>| match v {
+                SegmentValue::CenterOf(i) if q == 0 => {
+                    names.get(*i as usize).map_or(String::new(), |n| n.to_string())
+                }
+                _ => String::new(),
+            };
+            chart
+                .configure_mesh()
+                .y_labels(names.len())
+                .y_label_formatter(&label)
+                .x_label_formatter(&|x| if *x > hi * 1.01 { String::new() } else { format!("{x:.0e}") })
+                .draw()
+                .map_err(&e)?;
+            if any_crash {
+                chart
+                    .draw_series(std::iter::once(Rectangle::new(
+                        [(hi * 1.3, SegmentValue::Exact(0)), (top, SegmentValue::Exact(rows))],
+                        RGBColor(245, 245, 245).filled(),
+                    )))
+                    .map_err(&e)?;
+                chart
+                    .draw_series(std::iter::once(Text::new(
+                        "crashed",
+                        (hi * 1.5, SegmentValue::Exact(rows)),
+                        ("sans-serif", 13).into_font(),
+                    )))
+                    .map_err(&e)?;
+            }
+            for (c_i, cond) in conditions.iter().enumerate() {
+                for en in entries.iter().filter(|en| en.condition == *cond) {
+                    let row = names.iter().position(|n| *n == en.name).expect("a row") as i32;
+                    let color = family_color(en.name, row as usize);
+                    let v = value(en);
+                    if let Some(t) = en.crash_s {
+                        let at = (slot(c_i), SegmentValue::CenterOf(row));
+                        chart
+                            .draw_series(std::iter::once(shape(c_i, at.clone(), row, color, false)))
+                            .map_err(&e)?;
+                        chart
+                            .draw_series([
+                                Cross::new(at.clone(), CROSS_PX + 2, color.stroke_width(2)).into_dyn(),
+                                Text::new(
+                                    format!("{t:.1} s"),
+                                    (at.0 * 1.35, at.1),
+                                    ("sans-serif", 11).into_font(),
+                                )
+                                .into_dyn(),
+                            ])
+                            .map_err(&e)?;
+                    } else if v.is_finite() && v > 0.0 {
+                        let at = (v, SegmentValue::CenterOf(row));
+                        chart
+                            .draw_series(std::iter::once(shape(c_i, at, row, color, c_i % 3 == 0)))
+                            .map_err(&e)?;
+                    }
+                }
+            }
+        }
+        let shapes = ["filled circle", "triangle", "bar"];
+        let text: Vec<String> =
+            conditions.iter().enumerate().map(|(i, c)| format!("{}: {c}", shapes[i % 3])).collect();
+        key.draw_text(
+            &format!(
+                "{}; colour: the controller; a crossed-out shape: the flight crashed (at the time beside it)",
+                text.join(", ")
+            ),
+            &("sans-serif", 14).into_font().color(&BLACK),
+            (200, 6),
+        )
+        .map_err(&e)?;
+        root.present().map_err(&e)?;
+    }
+    Ok(svg)
 }

@@ -22,7 +22,8 @@ pub fn run(
     read: &dyn Fn(&str) -> Option<String>,
     progress: &(dyn Fn(RunProgress) + Sync),
 ) -> Result<Vec<RunRow>, RunError> {
-    let Prepared { path, baselines, pinn_cascade, conditions } = prepare(cfg, vehicle, read)?;
+    let Prepared { path, baselines, pinn_cascade, pinn_realistic_cascade, conditions } =
+        prepare(cfg, vehicle, read)?;
     let sim = cfg.sim.options(); // validated by `prepare`, with the trajectory's length
     let ideal_world = Conditions::default();
     let bench =
@@ -49,6 +50,21 @@ pub fn run(
             let controller = baselines.get(i).map(|b| &b.1);
             let again = bench.again_in(&rows[i], controller, &conditions, r.seed)?;
             rows.push(again);
+        }
+        // Each PINN also around the cascade tuned for these conditions: its honest best there.
+        if let Some((name, cascade)) = &pinn_realistic_cascade {
+            let tuned = Bench { pinn_cascade: cascade, ..bench };
+            for i in baselines.len()..ideal_rows {
+                if rows[i].weights.is_some() {
+                    let mut again = tuned.again_in(&rows[i], None, &conditions, r.seed)?;
+                    // A path names the cascade by its file's stem (`cf-pid-realistic`).
+                    let short = std::path::Path::new(name)
+                        .file_stem()
+                        .map_or(name.clone(), |s| s.to_string_lossy().into_owned());
+                    again.model = format!("{} in {short}", rows[i].model);
+                    rows.push(again);
+                }
+            }
         }
     }
     Ok(rows)

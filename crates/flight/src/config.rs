@@ -109,6 +109,10 @@ pub struct RunConfig {
     pub controllers: Vec<String>,
     /// The cascade the PINN controller closes around its plan.
     pub pinn_cascade: String,
+    /// The cascade tuned for `[conditions]` (e.g. `pid-realistic`): each trained PINN is flown in
+    /// the conditions around it too, a row named `PINN (...) in NAME` beside the one around
+    /// `pinn_cascade` (the robustness study does the same); empty (the default): none.
+    pub pinn_realistic_cascade: String,
     /// Optimizers to train the PINN with, one PINN each.
     pub optimizers: Vec<RunOptimizer>,
     /// Training epochs.
@@ -142,6 +146,7 @@ impl Default for RunConfig {
             seed: 0,
             controllers: vec!["pid-tuned".into(), "fopid-tuned".into(), "pidff-tuned".into()],
             pinn_cascade: "pid-tuned".into(),
+            pinn_realistic_cascade: String::new(),
             optimizers: vec![RunOptimizer::Adam, RunOptimizer::Glfgd],
             epochs: 10_000,
             points: 256,
@@ -182,6 +187,8 @@ pub struct Prepared {
     pub baselines: Vec<(String, AnyController)>,
     /// The cascade the PINN controller closes.
     pub pinn_cascade: Cascade,
+    /// `[run] pinn_realistic_cascade` by name, when given.
+    pub pinn_realistic_cascade: Option<(String, Cascade)>,
     /// The config's `[conditions]`, validated (the ideal world when absent).
     pub conditions: Conditions,
 }
@@ -250,6 +257,10 @@ pub fn prepare(
         baselines.push((name.clone(), resolve_controller(name, vehicle, dt, read)?));
     }
     let pinn_cascade = resolve_cascade(&r.pinn_cascade, vehicle, dt, read)?;
+    let pinn_realistic_cascade = match r.pinn_realistic_cascade.as_str() {
+        "" => None,
+        name => Some((name.to_string(), resolve_cascade(name, vehicle, dt, read)?)),
+    };
     let conditions = Conditions::new(cfg.conditions.clone(), &cfg.sim.options(), vehicle)?;
-    Ok(Prepared { path, baselines, pinn_cascade, conditions })
+    Ok(Prepared { path, baselines, pinn_cascade, pinn_realistic_cascade, conditions })
 }

@@ -178,6 +178,30 @@ impl Report {
         for (name, svg) in &self.figures {
             write_bytes(&dir.join(name), svg.as_bytes())?;
         }
+        // The page of it all, last: the tables, then the figures inline.
+        use crate::html::{Block, Page, page, sections};
+        let mut blocks: Vec<Block> = sections(&self.markdown, "Tables")
+            .into_iter()
+            .map(|(caption, markdown)| Block::Table { caption, markdown })
+            .collect();
+        blocks.extend(self.figures.iter().map(|(file, svg)| Block::Figure {
+            file: file.clone(),
+            caption: file.trim_end_matches(".svg").replace('_', " "),
+            svg: svg.clone(),
+        }));
+        let count = |k: &str| self.json.get(k).map_or_else(|| "?".to_string(), |v| v.to_string());
+        let provenance = [
+            ("runs found", format!("{} of {}", count("runs_found"), count("runs_expected"))),
+            ("grid", "the config of tables.json (\"grid\")".to_string()),
+        ];
+        let files = ["tables.md", "tables.csv", "tables.json"].map(String::from);
+        let html = page(&Page {
+            title: "quadpinn ablation grid",
+            provenance: &provenance,
+            blocks: &blocks,
+            files: &files,
+        });
+        write_bytes(&dir.join("index.html"), html.as_bytes())?;
         Ok(())
     }
 }
@@ -358,6 +382,7 @@ fn figures(
             base.push((agg.model.clone(), mae, t));
         }
     }
+    let best_base = base.iter().min_by(|a, b| a.1.total_cmp(&b.1));
     let mut figures = Vec::new();
     let mut best_pinn: Option<(f64, String, Trajectory)> = None;
     for &hyper in &cfg.grid.hyper {
@@ -375,10 +400,11 @@ fn figures(
                 continue;
             }
             let names: Vec<String> = pinns.iter().map(|p| format!("PINN ({})", p.0.label())).collect();
-            let series: Vec<Series> = base
+            // The best baseline beside the table's PINNs: at most six series a panel.
+            let series: Vec<Series> = best_base
                 .iter()
-                .map(|(n, _, t)| Series { name: n, record: t })
-                .chain(pinns.iter().zip(&names).map(|((_, _, t), n)| Series { name: n, record: t }))
+                .map(|(n, _, t)| Series::new(n, t))
+                .chain(pinns.iter().zip(&names).map(|((_, _, t), n)| Series::new(n, t)))
                 .collect();
             let name = format!(
                 "fig{}_errors_{}_d{}_{}.svg",
@@ -395,9 +421,8 @@ fn figures(
             }
         }
     }
-    let best_base = base.iter().min_by(|a, b| a.1.total_cmp(&b.1));
     if let (Some((name, _, bt)), Some((_, pname, pt))) = (best_base, &best_pinn) {
-        let series = [Series { name, record: bt }, Series { name: pname, record: pt }];
+        let series = [Series::new(name, bt), Series::new(pname, pt)];
         figures.push(("fig4_path.svg".into(), path_figure(&path, &series)?));
         figures.push(("fig5_states.svg".into(), states_figure(&path, &model, &series)?));
     }
