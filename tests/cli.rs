@@ -365,6 +365,11 @@ fn robust_runs_a_study_resumes_it_and_writes_its_report() {
         assert!(md.contains(needle), "`{needle}` missing:\n{md}");
     }
     assert!(out.join("report/sweep_mass.svg").is_file() && out.join("report/robustness.csv").is_file());
+    // The page: the summary figure first, the sweep, the tables.
+    let page = std::fs::read_to_string(out.join("report/index.html")).unwrap();
+    assert!(out.join("report/summary.svg").is_file());
+    assert_eq!(page.matches("<figure").count(), 2, "the summary and the mass sweep");
+    assert!(page.find("summary.svg") < page.find("sweep_mass.svg"));
     // A finished directory is not overwritten; --resume flies nothing and keeps the report.
     let again = args(&[]);
     assert!(!again.status.success() && stderr(&again).contains("--resume"), "{}", stderr(&again));

@@ -152,6 +152,16 @@ fn write_report(study: &Study, dir: &std::path::Path) -> Result<()> {
         .into_iter()
         .map(|(caption, markdown)| Block::Table { caption, markdown })
         .collect();
+    let summary = rep.summary_figure()?;
+    write_bytes(&out.join("summary.svg"), summary.as_bytes())?;
+    blocks.insert(
+        0,
+        Block::Figure {
+            file: "summary.svg".into(),
+            caption: "Every controller's position error in every condition".into(),
+            svg: summary,
+        },
+    );
     for sw in report::sweeps(study) {
         let svg = rep.sweep_figure(&format!("sweep: {}", sw.name), sw.label, &sw.points)?;
         let file = format!("sweep_{}.svg", experiments::store::slug(&sw.name));

@@ -118,17 +118,6 @@ pub fn main(args: RunArgs) -> Result<()> {
         "rows": rows,
     });
     let write_text = |name: &str, text: &str| write_bytes(&dir.join(name), text.as_bytes());
-    write_text(
-        "summary.md",
-        &format!(
-            "# quadpinn run {started}
-
-config {cfg_name}, vehicle {vehicle_name}, seed {}, git {revision}
-
-{table}",
-            cfg.run.seed
-        ),
-    )?;
     write_text("metrics.csv", &csv(&rows))?;
     write_text("metrics.json", &serde_json::to_string_pretty(&meta)?)?;
     write_text("config.toml", &toml::to_string(&cfg).context("serializing the resolved config")?)?;
@@ -142,6 +131,16 @@ config {cfg_name}, vehicle {vehicle_name}, seed {}, git {revision}
         }
     }
     let figures = write_figures(&dir, &cfg, &vehicle, &rows)?;
+    // For those who read Markdown: the tables and the same figures.
+    let links: String = figures.iter().map(|(file, caption)| format!("![{caption}]({file})\n\n")).collect();
+    write_text(
+        "summary.md",
+        &format!(
+            "# quadpinn run {started}\n\nconfig {cfg_name}, vehicle {vehicle_name}, seed {}, git {revision}; \
+             the page: index.html\n\n{table}\n## Figures\n\n{links}",
+            cfg.run.seed
+        ),
+    )?;
     // The report page, the figures inline: written last, when everything it shows exists. The
     // summary and the MAE first (which controller flies best where), then the figures, then the
     // other tables.

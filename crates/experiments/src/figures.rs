@@ -78,11 +78,27 @@ pub const FAMILIES: [(&str, RGBColor); 7] = [
     ("MPC", RGBColor(227, 119, 194)),
 ];
 
-/// The family of a row's name (`PID (pid-tuned)` -> `PID`), if it is one of [`FAMILIES`].
+/// The family of a row's name (`PID (pid-tuned)` -> `PID`) or of a bundled controller file's
+/// (`pidff-realistic`, `cf-se3-tuned`, `pinn-in-pid-tuned`), if it is one of [`FAMILIES`].
 pub fn family(name: &str) -> Option<&'static str> {
     let head = name.split(" (").next().unwrap_or(name);
     let head = head.split(' ').next().unwrap_or(head);
-    FAMILIES.iter().find(|(f, _)| *f == head).map(|(f, _)| *f)
+    if let Some((f, _)) = FAMILIES.iter().find(|(f, _)| *f == head) {
+        return Some(f);
+    }
+    let stem = name.strip_prefix("cf-").unwrap_or(name);
+    [
+        ("pidff", "PID+FF"),
+        ("fopid", "FOPID"),
+        ("pid", "PID"),
+        ("se3", "SE(3)"),
+        ("lqr", "LQR"),
+        ("mpc", "MPC"),
+        ("pinn", "PINN"),
+    ]
+    .iter()
+    .find(|(prefix, _)| stem.starts_with(prefix))
+    .map(|(_, f)| *f)
 }
 
 /// The PINN controllers' colours, by the optimizer in their name (`PINN (Adam)`).
@@ -630,8 +646,9 @@ pub fn summary_figure(entries: &[SummaryEntry<'_>]) -> Result<String, FigureErro
                 .build_cartesian_2d((lo..top).log_scale(), (0..rows - 1).into_segmented())
                 .map_err(&e)?;
             let label = |v: &SegmentValue<i32>| match v {
+                // The first row at the top, as in the tables.
                 SegmentValue::CenterOf(i) if q == 0 => {
-                    names.get(*i as usize).map_or(String::new(), |n| n.to_string())
+                    names.get((rows - 1 - *i) as usize).map_or(String::new(), |n| n.to_string())
                 }
                 _ => String::new(),
             };
@@ -659,8 +676,9 @@ pub fn summary_figure(entries: &[SummaryEntry<'_>]) -> Result<String, FigureErro
             }
             for (c_i, cond) in conditions.iter().enumerate() {
                 for en in entries.iter().filter(|en| en.condition == *cond) {
-                    let row = names.iter().position(|n| *n == en.name).expect("a row") as i32;
-                    let color = family_color(en.name, row as usize);
+                    let index = names.iter().position(|n| *n == en.name).expect("a row");
+                    let color = family_color(en.name, index);
+                    let row = rows - 1 - index as i32;
                     let v = value(en);
                     if let Some(t) = en.crash_s {
                         let at = (slot(c_i), SegmentValue::CenterOf(row));

@@ -287,6 +287,111 @@ impl Report {
         s
     }
 
+    /// The study at a glance: one small panel per condition (four to a row), in each the
+    /// position MAE of every controller on a log axis shared by all panels, the mean over the
+    /// flights that did not crash with its 95 % interval as a whisker (a hollow circle: some seeds
+    /// crashed); a controller whose every flight crashed is a cross at the right edge.
+    pub fn summary_figure(&self) -> Result<String, FigureError> {
+        let e = |m: &dyn std::fmt::Debug| FigureError {
+            figure: "the study's summary figure",
+            message: format!("{m:?}"),
+        };
+        let cols = 4usize;
+        let rows = self.conditions.len().div_ceil(cols).max(1);
+        let n_ctl = self.controllers.len().max(1) as i32;
+        let panel_h = 60 + 16 * self.controllers.len() as u32;
+        let (lo, hi) = self
+            .cells
+            .iter()
+            .filter(|c| c.position_mae_m.n > 0 && c.position_mae_m.mean > 0.0)
+            .flat_map(|c| {
+                let s = c.position_mae_m;
+                let h = if s.ci95.is_finite() { s.ci95 } else { 0.0 };
+                [(s.mean - h).max(s.mean * 0.5), s.mean + h]
+            })
+            .filter(|v| v.is_finite() && *v > 0.0)
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
+        let (lo, hi) = if lo.is_finite() { (lo / 2.0, hi * 2.0) } else { (1e-6, 1.0) };
+        let top = hi * 4.0;
+        let mut svg = String::new();
+        {
+            let root =
+                SVGBackend::with_string(&mut svg, (1600, 40 + panel_h * rows as u32)).into_drawing_area();
+            root.fill(&WHITE).map_err(|x| e(&x))?;
+            let root = root
+                .titled(
+                    "position MAE (m) per condition: mean over the flights that did not crash, 95 % interval; hollow: some seeds crashed; a cross: all crashed",
+                    ("sans-serif", 16),
+                )
+                .map_err(|x| e(&x))?;
+            let panels = root.split_evenly((rows, cols));
+            for (panel, cond) in panels.iter().zip(&self.conditions) {
+                let mut chart = ChartBuilder::on(panel)
+                    .caption(cond, ("sans-serif", 14))
+                    .margin(6)
+                    .margin_right(16)
+                    .x_label_area_size(22)
+                    .y_label_area_size(120)
+                    .build_cartesian_2d((lo..top).log_scale(), (0..n_ctl - 1).into_segmented())
+                    .map_err(|x| e(&x))?;
+                let names = &self.controllers;
+                let label = |v: &SegmentValue<i32>| match v {
+                    // The first controller at the top, as in the tables.
+                    SegmentValue::CenterOf(i) => {
+                        names.get((n_ctl - 1 - *i) as usize).cloned().unwrap_or_default()
+                    }
+                    _ => String::new(),
+                };
+                chart
+                    .configure_mesh()
+                    .y_labels(names.len())
+                    .y_label_formatter(&label)
+                    .y_label_style(("sans-serif", 10))
+                    .x_labels(4)
+                    .x_label_formatter(&|x| if *x > hi * 1.01 { String::new() } else { format!("{x:.0e}") })
+                    .x_label_style(("sans-serif", 10))
+                    .draw()
+                    .map_err(|x| e(&x))?;
+                for (row, ctl) in names.iter().enumerate() {
+                    let Some(c) = self.cells.iter().find(|c| &c.condition == cond && &c.controller == ctl)
+                    else {
+                        continue;
+                    };
+                    let color = crate::figures::family_color(ctl, row);
+                    let y = SegmentValue::CenterOf(n_ctl - 1 - row as i32);
+                    let s = c.position_mae_m;
+                    if s.n == 0 || s.mean <= 0.0 || !s.mean.is_finite() {
+                        if c.crashed > 0 {
+                            chart
+                                .draw_series(std::iter::once(Cross::new(
+                                    (hi * 2.0, y),
+                                    5,
+                                    color.stroke_width(2),
+                                )))
+                                .map_err(|x| e(&x))?;
+                        }
+                        continue;
+                    }
+                    if s.ci95.is_finite() && s.ci95 > 0.0 {
+                        let (a, b) = ((s.mean - s.ci95).max(s.mean * 0.5), s.mean + s.ci95);
+                        chart
+                            .draw_series(std::iter::once(PathElement::new(
+                                vec![(a, y.clone()), (b, y.clone())],
+                                color.stroke_width(2),
+                            )))
+                            .map_err(|x| e(&x))?;
+                    }
+                    let style = if c.crashed > 0 { color.stroke_width(2) } else { color.filled() };
+                    chart
+                        .draw_series(std::iter::once(Circle::new((s.mean, y), 4, style)))
+                        .map_err(|x| e(&x))?;
+                }
+            }
+            root.present().map_err(|x| e(&x))?;
+        }
+        Ok(svg)
+    }
+
     /// The figure of one sweep: position and attitude MAE against the swept value, one line per
     /// controller with its 95 % interval as a band, log scale. `points[i] = (condition, value)`.
     pub fn sweep_figure(
@@ -348,7 +453,10 @@ impl Report {
                     .map_err(|x| e(&x))?;
                 chart.configure_mesh().x_desc(x_label).y_desc(label).draw().map_err(|x| e(&x))?;
                 for (i, (name, pts)) in lines.iter().enumerate() {
-                    let color = crate::figures::color(i);
+                    // The controller's colour of every figure; the files tuned for the realistic
+                    // conditions dashed beside their ideal-world siblings.
+                    let color = crate::figures::family_color(name, i);
+                    let dashed = name.contains("realistic");
                     let mut band: Vec<(f64, f64)> = pts.iter().map(|p| (p.value, p.hi)).collect();
                     band.extend(pts.iter().rev().map(|p| (p.value, p.lo)));
                     if band.len() >= 3 {
@@ -356,16 +464,20 @@ impl Report {
                             .draw_series(std::iter::once(Polygon::new(band, color.mix(0.15))))
                             .map_err(|x| e(&x))?;
                     }
-                    chart
-                        .draw_series(LineSeries::new(
-                            pts.iter().map(|p| (p.value, p.mean)),
-                            color.stroke_width(2),
-                        ))
-                        .map_err(|x| e(&x))?
-                        .label(name.clone())
-                        .legend(move |(x, y)| {
-                            PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-                        });
+                    let line: Vec<(f64, f64)> = pts.iter().map(|p| (p.value, p.mean)).collect();
+                    let drawn = if dashed {
+                        chart.draw_series(DashedLineSeries::new(line, 6, 4, color.stroke_width(2)))
+                    } else {
+                        chart.draw_series(LineSeries::new(line, color.stroke_width(2)))
+                    };
+                    drawn.map_err(|x| e(&x))?.label(name.clone()).legend(move |(x, y)| {
+                        let style = color.stroke_width(2);
+                        // A dashed key: two dashes; a solid one: the second dash joins the first.
+                        let gap = if dashed { 12 } else { 7 };
+                        EmptyElement::at((x, y))
+                            + PathElement::new(vec![(0, 0), (7, 0)], style)
+                            + PathElement::new(vec![(gap, 0), (20, 0)], style)
+                    });
                     chart
                         .draw_series(pts.iter().map(|p| {
                             let style = if p.some_crashed { color.stroke_width(2) } else { color.filled() };
