@@ -403,15 +403,24 @@ impl Report {
         let e = |m: &dyn std::fmt::Debug| FigureError { figure: "a sweep figure", message: format!("{m:?}") };
         let mut svg = String::new();
         {
-            let root = SVGBackend::with_string(&mut svg, (1400, 520)).into_drawing_area();
+            // The files tuned in the ideal world and those tuned for the realistic conditions in
+            // rows of their own: at most about six lines a panel, the y axes shared per quantity.
+            let groups: Vec<bool> = [false, true]
+                .into_iter()
+                .filter(|g| self.controllers.iter().any(|c| c.contains("realistic") == *g))
+                .collect();
+            let height = 60 + 460 * groups.len().max(1) as u32;
+            let root = SVGBackend::with_string(&mut svg, (1400, height)).into_drawing_area();
             root.fill(&WHITE).map_err(|x| e(&x))?;
             let title = format!("{title} (hollow circles: some seeds crashed, the mean is over the others)");
             let root = root.titled(&title, ("sans-serif", 22)).map_err(|x| e(&x))?;
-            let panels = root.split_evenly((1, 2));
+            let panels = root.split_evenly((groups.len().max(1), 2));
             let (x0, x1) =
                 points.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p.1), b.max(p.1)));
             let pad = ((x1 - x0) * 0.05).max(1e-6);
-            for (k, panel) in panels.iter().enumerate() {
+            for (idx, panel) in panels.iter().enumerate() {
+                let k = idx % 2;
+                let realistic = groups.get(idx / 2).copied().unwrap_or(false);
                 let label = if k == 0 { "position MAE (m)" } else { "attitude MAE (rad)" };
                 let pick = |c: &Cell| if k == 0 { c.position_mae_m } else { c.attitude_mae_rad };
                 // Each controller's points with flights that did not crash (hollow: some crashed).
@@ -445,7 +454,13 @@ impl Report {
                 let all = lines.iter().flat_map(|l| l.1.iter().flat_map(|p| [p.lo, p.hi]));
                 let (lo, hi) = all.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
                 let (lo, hi) = if lo.is_finite() { (lo / 1.5, hi * 1.5) } else { (1e-6, 1.0) };
+                let caption = if realistic {
+                    "files tuned for the realistic conditions"
+                } else {
+                    "files tuned in the ideal world"
+                };
                 let mut chart = ChartBuilder::on(panel)
+                    .caption(caption, ("sans-serif", 15))
                     .margin(12)
                     .x_label_area_size(40)
                     .y_label_area_size(70)
@@ -453,6 +468,9 @@ impl Report {
                     .map_err(|x| e(&x))?;
                 chart.configure_mesh().x_desc(x_label).y_desc(label).draw().map_err(|x| e(&x))?;
                 for (i, (name, pts)) in lines.iter().enumerate() {
+                    if name.contains("realistic") != realistic {
+                        continue;
+                    }
                     // The controller's colour of every figure; the files tuned for the realistic
                     // conditions dashed beside their ideal-world siblings.
                     let color = crate::figures::family_color(name, i);
