@@ -289,8 +289,9 @@ impl Report {
 
     /// The study at a glance: one small panel per condition (four to a row), in each the
     /// position MAE of every controller on a log axis shared by all panels, the mean over the
-    /// flights that did not crash with its 95 % interval as a whisker (a hollow circle: some seeds
-    /// crashed); a controller whose every flight crashed is a cross at the right edge.
+    /// flights that tracked to the end with its 95 % interval as a whisker (a hollow circle: some
+    /// seeds crashed); a controller none of whose flights did is a cross at the right edge if
+    /// some crashed and a triangle if the failsafe landed some.
     pub fn summary_figure(&self) -> Result<String, FigureError> {
         let e = |m: &dyn std::fmt::Debug| FigureError {
             figure: "the study's summary figure",
@@ -320,7 +321,7 @@ impl Report {
             root.fill(&WHITE).map_err(|x| e(&x))?;
             let root = root
                 .titled(
-                    "position MAE (m) per condition: mean over the flights that did not crash, 95 % interval; hollow: some seeds crashed; a cross: all crashed",
+                    "position MAE (m) per condition: mean over the flights that tracked to the end, 95 % interval; hollow: some seeds crashed; a cross: none tracked, some crashed; a triangle: the failsafe landed some",
                     ("sans-serif", 16),
                 )
                 .map_err(|x| e(&x))?;
@@ -361,14 +362,15 @@ impl Report {
                     let y = SegmentValue::CenterOf(n_ctl - 1 - row as i32);
                     let s = c.position_mae_m;
                     if s.n == 0 || s.mean <= 0.0 || !s.mean.is_finite() {
+                        // No flight tracked to the end: crashes a cross, failsafe landings a
+                        // triangle (both when some of each).
                         if c.crashed > 0 {
-                            chart
-                                .draw_series(std::iter::once(Cross::new(
-                                    (hi * 2.0, y),
-                                    5,
-                                    color.stroke_width(2),
-                                )))
-                                .map_err(|x| e(&x))?;
+                            let cross = Cross::new((hi * 2.0, y.clone()), 5, color.stroke_width(2));
+                            chart.draw_series(std::iter::once(cross)).map_err(|x| e(&x))?;
+                        }
+                        if c.landed + c.failsafe_airborne > 0 {
+                            let landed = TriangleMarker::new((hi * 1.2, y), 5, color.stroke_width(2));
+                            chart.draw_series(std::iter::once(landed)).map_err(|x| e(&x))?;
                         }
                         continue;
                     }

@@ -281,7 +281,7 @@ pub fn fly_stepped(
     );
     v.finish()?;
     let vehicle = plant.vehicle();
-    let x0 = Quadcopter::new(vehicle.clone()).hover_state(path.start());
+    let x0 = quad_dynamics::QuadState::at_rest(path.start(), vehicle.hover_speed()).to_vector();
     let opts = SimOptions { duration_s: path.duration(), latency_s: c.mismatch.latency_s, ..*opts };
     let mut state = controller.init(&x0);
     let mut clipped_ticks = 0;
