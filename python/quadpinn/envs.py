@@ -19,8 +19,10 @@ Action (float32, 4, in [-1, 1]):
   b and c the thrust and drag-torque coefficients), mixed into rotor speeds by the vehicle's
   mixer (quad_dynamics::Mixer, squared speeds clamped to the rotor range).
 
-Reward per step: ``1 - |e_p| - 0.1 |e_v| - 0.05 |omega| - 0.01 |a|^2``, and ``-10`` more on the
-step that crashes. ``terminated`` on a crash: below the ground (z < 0), roll or pitch beyond
+Reward per step: an alive bonus of 1 minus bounded costs,
+``1 - 0.5 min(|e_p|, 1) - 0.2 min(|e_v| / 2, 1) - 0.1 min(|omega| / 5, 1) - 0.05 |a|^2 / 4``
+(between 0.15 and 1: every step in the air earns something), and ``-10`` on the step that crashes
+(no reward after it): staying up always beats crashing, whatever the errors. ``terminated`` on a crash: below the ground (z < 0), roll or pitch beyond
 ``max_tilt_deg`` (default 90, as flight::CrashLimits), a position error beyond
 ``max_error_m`` (5 m), or a non-finite state. ``truncated`` when the episode's time is up
 (Hover: ``episode_s`` = 5 s; Track: the config's trajectory, 25.2 s for configs/star.toml).
@@ -50,7 +52,7 @@ except ImportError as e:  # pragma: no cover
 
 from ._quadpinn import BatchSim, ExperimentConfig, Vehicle
 
-__all__ = ["QuadEnv", "QuadVectorEnv", "register_envs", "OBS_DIM", "ACTIONS"]
+__all__ = ["QuadEnv", "QuadVectorEnv", "register_envs", "OBS_DIM", "ACTIONS", "FRAME"]
 
 #: Length of an observation.
 OBS_DIM = 16
@@ -125,6 +127,7 @@ class _Batch:
         self.k = np.zeros(n, dtype=np.int64)
         self.states = self.sim.states
         self.last_action = np.zeros((n, 4))
+        self.reason = np.full(n, "", dtype=object)
 
     def start_states(self, rngs: list) -> np.ndarray:
         """Start states of len(rngs) vehicles, one draw each from its generator."""
@@ -145,6 +148,7 @@ class _Batch:
         self.states = self.sim.states
         self.k[ids] = 0
         self.last_action[ids] = 0.0
+        self.reason[ids] = ""
 
     def commands(self, a: np.ndarray) -> np.ndarray:
         if self.action == "rotor_speeds":
@@ -187,10 +191,45 @@ class _Batch:
                 | (np.abs(x[:, 7]) > self.max_tilt)
                 | (np.max(np.abs(x[:, 0:3] - self.ref_p[k]), axis=1) > self.max_error_m)
             )
-            reward = 1.0 - ep - 0.1 * ev - 0.05 * w - 0.01 * np.sum(a * a, axis=1)
-        reward = np.where(failed, 0.0, reward) - CRASH_PENALTY * crashed
+            reward = (
+                1.0
+                - 0.5 * np.minimum(ep, 1.0)
+                - 0.2 * np.minimum(ev / 2.0, 1.0)
+                - 0.1 * np.minimum(w / 5.0, 1.0)
+                - 0.05 * np.sum(a * a, axis=1) / 4.0
+            )
+        # The crash's step earns only the penalty.
+        reward = np.where(crashed | failed, 0.0, reward) - CRASH_PENALTY * crashed
+        self.reason = np.where(
+            failed,
+            "non_finite",
+            np.where(
+                x[:, 2] < 0.0,
+                "ground",
+                np.where(
+                    (np.abs(x[:, 6]) > self.max_tilt) | (np.abs(x[:, 7]) > self.max_tilt),
+                    "tilt",
+                    np.where(crashed, "error", ""),
+                ),
+            ),
+        )
         truncated = (self.k >= self.steps) & ~crashed
         return self.obs(), reward, crashed, truncated
+
+
+    def info(self, i: int) -> dict:
+        """What a vehicle's ``info`` holds (see the module docstring)."""
+        k = min(int(self.k[i]), self.steps)
+        x = self.states[i]
+        err = x[0:3] - self.ref_p[k]
+        return {
+            "t": float(self.k[i] * self.dt),
+            "state": x.copy(),
+            "position_error_m": float(np.linalg.norm(err)) if np.all(np.isfinite(err)) else float("inf"),
+            "crash_reason": str(self.reason[i]) or None,
+            "reference": {"position_m": self.ref_p[k].copy(), "velocity_m_s": self.ref_v[k].copy(),
+                          "yaw_rad": float(self.ref_yaw[k])},
+        }
 
 
 def _spaces():
@@ -199,13 +238,73 @@ def _spaces():
     return obs, act
 
 
+#: Size of a rendered frame (height, width): a top view (x, y) and a side view (x, z) side by side.
+FRAME = (240, 480)
+
+
+def _draw_line(img, p0, p1, color, width=1):
+    """A line of pixels from p0 to p1 (row, column floats), clipped to the image."""
+    n = int(max(abs(p1[0] - p0[0]), abs(p1[1] - p0[1]))) + 1
+    t = np.linspace(0.0, 1.0, n)
+    rows = np.round(p0[0] + t * (p1[0] - p0[0])).astype(int)
+    cols = np.round(p0[1] + t * (p1[1] - p0[1])).astype(int)
+    for dr in range(-(width // 2), width // 2 + 1):
+        for dc in range(-(width // 2), width // 2 + 1):
+            r, c = rows + dr, cols + dc
+            ok = (r >= 0) & (r < img.shape[0]) & (c >= 0) & (c < img.shape[1])
+            img[r[ok], c[ok]] = color
+
+
+class _Renderer:
+    """RGB frames of one vehicle against its reference: numpy only, no display, no GPU."""
+
+    def __init__(self, ref_p: np.ndarray, arm_m: float) -> None:
+        lo, hi = ref_p.min(axis=0) - 1.0, ref_p.max(axis=0) + 1.0
+        lo[2], hi[2] = min(lo[2], 0.0), max(hi[2], 1.0)
+        self.lo, self.span = lo, float(np.max(hi - lo))
+        self.arm = max(arm_m, 0.05 * self.span)
+        self.ref = ref_p
+
+    def px(self, a: float, b: float, lo_a: float, lo_b: float, col0: int):
+        h = FRAME[0]
+        scale = (h - 20) / self.span
+        return (h - 10 - (b - lo_b) * scale, col0 + 10 + (a - lo_a) * scale)
+
+    def frame(self, x: np.ndarray, k: int) -> np.ndarray:
+        img = np.full((*FRAME, 3), 255, dtype=np.uint8)
+        img[:, FRAME[1] // 2] = 200
+        lo = self.lo
+        views = [(0, 1, 0), (0, 2, FRAME[1] // 2)]  # top (x, y), side (x, z)
+        r, p, y = (x[6:9] if np.all(np.isfinite(x[6:9])) else np.zeros(3))
+        cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+        body_x = np.array([cy * cp, sy * cp, -sp])
+        body_y = np.array([cy * sp * sr - sy * cr, sy * sp * sr + cy * cr, cp * sr])
+        for a, b, col0 in views:
+            pts = [self.px(q[a], q[b], lo[a], lo[b], col0) for q in self.ref[:: max(1, len(self.ref) // 400)]]
+            for q0, q1 in zip(pts, pts[1:]):
+                _draw_line(img, q0, q1, (190, 190, 190))
+            g = self.px(self.ref[k][a], self.ref[k][b], lo[a], lo[b], col0)
+            _draw_line(img, (g[0] - 3, g[1]), (g[0] + 3, g[1]), (44, 160, 44), 3)
+            if np.all(np.isfinite(x[0:3])):
+                c = x[0:3]
+                for axis, color in ((body_x, (214, 39, 40)), (body_y, (31, 119, 180))):
+                    e0 = self.px(c[a] - self.arm * axis[a], c[b] - self.arm * axis[b], lo[a], lo[b], col0)
+                    e1 = self.px(c[a] + self.arm * axis[a], c[b] + self.arm * axis[b], lo[a], lo[b], col0)
+                    _draw_line(img, e0, e1, color, 3)
+        return img
+
+
 class QuadEnv(gym.Env):
     """One vehicle hovering (``task="hover"``) or tracking a config's reference (``"track"``).
 
     See the module docstring for the spaces, the reward and the ends of an episode.
+    ``render_mode="rgb_array"``: :meth:`render` returns a frame (uint8, ``FRAME`` + (3,)): a top
+    view and a side view of the reference (grey, the current point green) and the vehicle (its
+    body x axis red, y axis blue). ``"human"`` shows the frames with matplotlib (installed
+    separately) as the episode runs.
     """
 
-    metadata = {"render_modes": []}
+    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 25}
 
     def __init__(
         self,
@@ -223,22 +322,61 @@ class QuadEnv(gym.Env):
         wind: Optional[dict] = None,
         render_mode: Optional[str] = None,
     ) -> None:
-        if render_mode is not None:
-            raise ValueError(f"render_mode {render_mode!r} is not supported (no rendering)")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"`render_mode` = {render_mode!r} is invalid: expected None or one of {self.metadata['render_modes']}"
+            )
+        self.render_mode = render_mode
         self._b = _Batch(1, task, vehicle, config, dt, substep_s, action, target, episode_s, init_noise,
                          max_tilt_deg, max_error_m, wind, None)
         self.observation_space, self.action_space = _spaces()
         self.task = task
+        self._renderer = _Renderer(self._b.ref_p, self._b.vehicle.motor_offset_m)
+        self._ended = True
+        self._figure = None
 
     def reset(self, *, seed: Optional[int] = None, options: Optional[dict] = None):
         super().reset(seed=seed)
         self._b.reset(np.array([0]), [self.np_random])
-        return self._b.obs()[0], {"t": 0.0, "state": self._b.states[0].copy()}
+        self._ended = False
+        if self.render_mode == "human":
+            self.render()
+        return self._b.obs()[0], self._b.info(0)
 
     def step(self, action):
+        if self._ended:
+            raise RuntimeError("the episode has ended (terminated or truncated): call reset() first")
         obs, reward, term, trunc = self._b.step(np.asarray(action).reshape(1, 4))
-        info = {"t": float(self._b.k[0] * self._b.dt), "state": self._b.states[0].copy()}
-        return obs[0], float(reward[0]), bool(term[0]), bool(trunc[0]), info
+        self._ended = bool(term[0] or trunc[0])
+        if self.render_mode == "human":
+            self.render()
+        return obs[0], float(reward[0]), bool(term[0]), bool(trunc[0]), self._b.info(0)
+
+    def render(self):
+        """The current frame (``rgb_array``), or shown in a window (``human``); None without a mode."""
+        if self.render_mode is None:
+            return None
+        frame = self._renderer.frame(self._b.states[0], min(int(self._b.k[0]), self._b.steps))
+        if self.render_mode == "rgb_array":
+            return frame
+        try:
+            import matplotlib.pyplot as plt
+        except ImportError as e:
+            raise ImportError("render_mode='human' shows frames with matplotlib: pip install matplotlib") from e
+        if self._figure is None:
+            self._figure = plt.imshow(frame)
+            plt.axis("off")
+        else:
+            self._figure.set_data(frame)
+        plt.pause(1.0 / self.metadata["render_fps"])
+        return None
+
+    def close(self):
+        if self._figure is not None:
+            import matplotlib.pyplot as plt
+
+            plt.close(self._figure.figure)
+            self._figure = None
 
 
 class QuadVectorEnv(VectorEnv):
@@ -267,7 +405,12 @@ class QuadVectorEnv(VectorEnv):
         max_error_m: float = 5.0,
         wind: Optional[dict] = None,
         threads: Optional[int] = None,
+        max_episode_steps: Optional[int] = None,
     ) -> None:
+        # gym.make_vec passes the registration's max_episode_steps: the episode unless episode_s
+        # says otherwise (a vector env truncates itself; no TimeLimit wraps it).
+        if episode_s is None and max_episode_steps is not None:
+            episode_s = int(max_episode_steps) * dt
         self.num_envs = int(num_envs)
         self._b = _Batch(self.num_envs, task, vehicle, config, dt, substep_s, action, target, episode_s,
                          init_noise, max_tilt_deg, max_error_m, wind, threads)
@@ -284,7 +427,18 @@ class QuadVectorEnv(VectorEnv):
             self._rngs = [seeding.np_random(s)[0] for s in seeds]
         self._b.reset(np.arange(self.num_envs), self._rngs)
         self._done[:] = False
-        return self._b.obs(), {}
+        return self._b.obs(), self._infos()
+
+    def _infos(self) -> dict:
+        """Per-vehicle info as Gymnasium's vector envs give it: arrays, each with its ``_`` mask."""
+        b, all_ = self._b, np.ones(self.num_envs, dtype=bool)
+        k = np.minimum(b.k, b.steps)
+        with np.errstate(invalid="ignore"):
+            err = np.linalg.norm(b.states[:, 0:3] - b.ref_p[k], axis=1)
+        reason = np.array([str(r) or None for r in b.reason], dtype=object)
+        out = {"t": b.k * b.dt, "position_error_m": np.where(np.isfinite(err), err, np.inf), "crash_reason": reason}
+        out.update({f"_{key}": all_ for key in list(out)})
+        return out
 
     def step(self, actions):
         a = np.asarray(actions, dtype=np.float64).reshape(self.num_envs, 4)
@@ -295,7 +449,7 @@ class QuadVectorEnv(VectorEnv):
             obs = self._b.obs()
             reward[ids], term[ids], trunc[ids] = 0.0, False, False
         self._done = term | trunc
-        return obs, reward, term, trunc, {}
+        return obs, reward, term, trunc, self._infos()
 
 
 def register_envs() -> None:
@@ -305,10 +459,16 @@ def register_envs() -> None:
         env_id = f"quadpinn/{name}"
         if env_id in gym.registry:
             continue
+        # The time limit as Gymnasium's TimeLimit: the default episode at the default 10 ms step
+        # (Hover 5 s; Track the star's 25.2 s). gym.make(..., episode_s=E) ends at the shorter of
+        # E and the TimeLimit: pass max_episode_steps=E/dt with it (the vector env takes
+        # max_episode_steps as its episode when episode_s is not given).
+        steps = 500 if task == "hover" else int(round(ExperimentConfig.star().duration / 0.01))
         gym.register(
             id=env_id,
             entry_point="quadpinn.envs:QuadEnv",
             kwargs={"task": task},
             vector_entry_point="quadpinn.envs:QuadVectorEnv",
+            max_episode_steps=steps,
             disable_env_checker=False,
         )

@@ -92,3 +92,74 @@ def test_the_vector_env_autoresets_on_the_next_step():
     obs2, rew, term, trunc, _ = venv.step(zeros)
     assert np.array_equal(obs2, obs) and not trunc.any() and np.all(rew == 0.0)
     assert venv.observation_space.shape == (3, 16) and venv.action_space.shape == (3, 4)
+
+
+def test_the_envs_render_and_take_the_libraries_options():
+    # Stable-Baselines3's make_vec_env passes render_mode="rgb_array"; gym.make wraps a TimeLimit.
+    env = gym.make("quadpinn/Hover-v0", render_mode="rgb_array")
+    assert env.spec.max_episode_steps == 500
+    env.reset(seed=0)
+    first = env.render()
+    assert first.shape == (*q.envs.FRAME, 3) and first.dtype == np.uint8
+    assert (first < 250).any(), "the reference and the vehicle are drawn"
+    for _ in range(30):
+        env.step(np.full(4, 0.3, dtype=np.float32))
+    assert not np.array_equal(env.render(), first), "the vehicle moved in the frame"
+    assert gym.make("quadpinn/Track-v0").spec.max_episode_steps == 2520
+    with pytest.raises(ValueError, match="render_mode"):
+        QuadEnv(render_mode="bogus")
+    # A longer episode passes its TimeLimit too (docs/python.md).
+    long = gym.make("quadpinn/Hover-v0", episode_s=10.0, max_episode_steps=1000, init_noise=0.0)
+    long.reset(seed=0)
+    ends = [long.step(np.zeros(4, dtype=np.float32))[3] for _ in range(1000)]
+    assert ends[-1] and not any(ends[:-1])
+
+
+def test_the_time_limit_truncates_and_an_ended_episode_must_be_reset():
+    env = gym.make("quadpinn/Hover-v0", init_noise=0.0)
+    env.reset(seed=0)
+    ends = [env.step(np.zeros(4, dtype=np.float32))[3] for _ in range(500)]
+    assert ends[-1] and not any(ends[:-1])
+    raw = QuadEnv("hover", init_noise=0.0, episode_s=0.02)
+    raw.reset(seed=0)
+    raw.step(np.zeros(4, dtype=np.float32))
+    assert raw.step(np.zeros(4, dtype=np.float32))[3]
+    with pytest.raises(RuntimeError, match="reset"):
+        raw.step(np.zeros(4, dtype=np.float32))
+
+
+def test_info_says_the_error_the_reference_and_why_it_crashed():
+    env = QuadEnv("hover", init_noise=0.0, target=(0.0, 0.0, 0.3))
+    _, info = env.reset(seed=0)
+    assert info["position_error_m"] == 0.0 and info["crash_reason"] is None
+    assert np.allclose(info["reference"]["position_m"], (0.0, 0.0, 0.3))
+    while True:
+        _, r, term, _, info = env.step(-np.ones(4, dtype=np.float32))
+        if term:
+            break
+    assert info["crash_reason"] == "ground" and r == -10.0 and info["position_error_m"] > 0.3
+    venv = QuadVectorEnv(3, task="hover")
+    _, infos = venv.reset(seed=0)
+    assert infos["position_error_m"].shape == (3,) and infos["_position_error_m"].all()
+
+
+def test_staying_up_beats_crashing():
+    # The issue's case: holding hover speeds from the noisy start against diving into the ground.
+    def episode(action):
+        env = gym.make("quadpinn/Hover-v0")
+        env.reset(seed=3)
+        total, rewards = 0.0, []
+        while True:
+            _, r, term, trunc, _ = env.step(np.full(4, action, dtype=np.float32))
+            rewards.append(r)
+            total += r
+            if term or trunc:
+                return total, rewards, term
+
+    hold, hold_r, hold_crashed = episode(0.0)
+    dive, dive_r, dive_crashed = episode(-1.0)
+    assert dive_crashed and dive_r[-1] == -10.0
+    assert hold > dive, (hold, dive)
+    # Every step in the air earns between 0.15 and 1.
+    flown = hold_r[:-1] if hold_crashed else hold_r
+    assert min(flown) >= 0.15 and max(flown) <= 1.0
