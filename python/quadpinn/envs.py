@@ -52,7 +52,7 @@ except ImportError as e:  # pragma: no cover
 
 from ._quadpinn import BatchSim, ExperimentConfig, Vehicle
 
-__all__ = ["QuadEnv", "QuadVectorEnv", "register_envs", "OBS_DIM", "ACTIONS", "FRAME"]
+__all__ = ["QuadEnv", "QuadVectorEnv", "register_envs", "OBS_DIM", "ACTIONS", "FRAME", "OBS_SCALE", "OBS_CLIP"]
 
 #: Length of an observation.
 OBS_DIM = 16
@@ -60,6 +60,12 @@ OBS_DIM = 16
 ACTIONS = ("rotor_speeds", "wrench")
 #: Penalty added on the step that crashes.
 CRASH_PENALTY = 10.0
+#: With ``normalize_obs=True`` each observation is divided by these scales (position error 1 m,
+#: velocity error 2 m/s, roll and pitch 0.5 rad, yaw error pi rad, body rates 5 rad/s, rotors 1:
+#: already normalised) and clipped to +-OBS_CLIP.
+OBS_SCALE = np.array([1.0, 1.0, 1.0, 2.0, 2.0, 2.0, 0.5, 0.5, np.pi, 5.0, 5.0, 5.0, 1.0, 1.0, 1.0, 1.0])
+#: The bound of a normalised observation.
+OBS_CLIP = 10.0
 
 
 def _wrap(a: np.ndarray) -> np.ndarray:
@@ -86,6 +92,7 @@ class _Batch:
         max_error_m: float,
         wind: Optional[dict],
         threads: Optional[int],
+        normalize_obs: bool = False,
     ) -> None:
         if task not in ("hover", "track"):
             raise ValueError(f"`task` = {task!r} is invalid: expected 'hover' or 'track'")
@@ -128,6 +135,7 @@ class _Batch:
         self.states = self.sim.states
         self.last_action = np.zeros((n, 4))
         self.reason = np.full(n, "", dtype=object)
+        self.normalize_obs = bool(normalize_obs)
 
     def start_states(self, rngs: list) -> np.ndarray:
         """Start states of len(rngs) vehicles, one draw each from its generator."""
@@ -169,6 +177,8 @@ class _Batch:
         o[:, 12:16] = (x[:, 12:16] - self.hover) / self.dw
         # A vehicle whose state stopped being finite reports zeros (it is terminated).
         o[~np.isfinite(o)] = 0.0
+        if self.normalize_obs:
+            o = np.clip(o / OBS_SCALE, -OBS_CLIP, OBS_CLIP)
         return o.astype(np.float32)
 
     def step(self, actions: np.ndarray):
@@ -232,8 +242,9 @@ class _Batch:
         }
 
 
-def _spaces():
-    obs = spaces.Box(-np.inf, np.inf, shape=(OBS_DIM,), dtype=np.float32)
+def _spaces(normalize_obs: bool = False):
+    bound = OBS_CLIP if normalize_obs else np.inf
+    obs = spaces.Box(-bound, bound, shape=(OBS_DIM,), dtype=np.float32)
     act = spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
     return obs, act
 
@@ -321,6 +332,7 @@ class QuadEnv(gym.Env):
         max_error_m: float = 5.0,
         wind: Optional[dict] = None,
         render_mode: Optional[str] = None,
+        normalize_obs: bool = False,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
@@ -328,8 +340,8 @@ class QuadEnv(gym.Env):
             )
         self.render_mode = render_mode
         self._b = _Batch(1, task, vehicle, config, dt, substep_s, action, target, episode_s, init_noise,
-                         max_tilt_deg, max_error_m, wind, None)
-        self.observation_space, self.action_space = _spaces()
+                         max_tilt_deg, max_error_m, wind, None, normalize_obs)
+        self.observation_space, self.action_space = _spaces(normalize_obs)
         self.task = task
         self._renderer = _Renderer(self._b.ref_p, self._b.vehicle.motor_offset_m)
         self._ended = True
@@ -406,6 +418,7 @@ class QuadVectorEnv(VectorEnv):
         wind: Optional[dict] = None,
         threads: Optional[int] = None,
         max_episode_steps: Optional[int] = None,
+        normalize_obs: bool = False,
     ) -> None:
         # gym.make_vec passes the registration's max_episode_steps: the episode unless episode_s
         # says otherwise (a vector env truncates itself; no TimeLimit wraps it).
@@ -413,8 +426,8 @@ class QuadVectorEnv(VectorEnv):
             episode_s = int(max_episode_steps) * dt
         self.num_envs = int(num_envs)
         self._b = _Batch(self.num_envs, task, vehicle, config, dt, substep_s, action, target, episode_s,
-                         init_noise, max_tilt_deg, max_error_m, wind, threads)
-        self.single_observation_space, self.single_action_space = _spaces()
+                         init_noise, max_tilt_deg, max_error_m, wind, threads, normalize_obs)
+        self.single_observation_space, self.single_action_space = _spaces(normalize_obs)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.task = task

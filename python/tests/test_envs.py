@@ -163,3 +163,22 @@ def test_staying_up_beats_crashing():
     # Every step in the air earns between 0.15 and 1.
     flown = hold_r[:-1] if hold_crashed else hold_r
     assert min(flown) >= 0.15 and max(flown) <= 1.0
+
+
+def test_normalised_observations_are_the_raw_ones_over_their_scales():
+    raw, scaled = QuadEnv("track"), QuadEnv("track", normalize_obs=True)
+    assert scaled.observation_space.high[0] == q.envs.OBS_CLIP
+    o1, _ = raw.reset(seed=2)
+    o2, _ = scaled.reset(seed=2)
+    rng = np.random.default_rng(1)
+    seen = []
+    for _ in range(100):
+        a = rng.uniform(-0.2, 0.2, 4).astype(np.float32)
+        o1, *_ = raw.step(a)
+        o2, *_ = scaled.step(a)
+        assert np.allclose(o2, np.clip(o1 / q.envs.OBS_SCALE, -10, 10), rtol=1e-6, atol=1e-6)
+        seen.append(o2)
+    # The scales are of the order of what a flight shows: no component dwarfs the others.
+    spread = np.std(np.array(seen), axis=0)
+    assert spread.max() < 3.0, spread
+    check_env(QuadEnv("hover", normalize_obs=True), skip_render_check=True)
