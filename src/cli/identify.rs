@@ -560,13 +560,12 @@ fn protocol_json(scores: &[sysid::ModelScores]) -> serde_json::Value {
     json!({ "protocol": "Busetto et al. 2026 (arXiv 2512.14450): 50-step open-loop rollouts", "models": models })
 }
 
-/// Seconds of the test flight [`prediction_figure`] shows, and between its start points.
+/// Seconds of the test flight [`prediction_figure`] shows.
 const FIGURE_WINDOW_S: f64 = 8.0;
 
 /// One held-out flight's measured position and attitude against the models' open-loop 0.5 s
 /// predictions (the protocol's rollouts) from its first valid start point and then from the
-/// first valid one at least 0.5 s after the previous, over the first [`FIGURE_WINDOW_S`] seconds from its first
-/// start point.
+/// first valid one at least 0.5 s after the previous, over [`FIGURE_WINDOW_S`] from the first.
 fn prediction_figure(sig: &Signals, models: &[Predictor<'_>]) -> Result<String> {
     use experiments::figures::{Segments, segments_figure};
     let starts = sysid::protocol::start_points(sig);

@@ -148,10 +148,7 @@ fn write_report(study: &Study, dir: &std::path::Path) -> Result<()> {
     write_bytes(&out.join("robustness.csv"), rep.csv().as_bytes())?;
     write_bytes(&out.join("robustness.json"), serde_json::to_string_pretty(&rep)?.as_bytes())?;
     use experiments::html::Block;
-    let mut blocks: Vec<Block> = experiments::html::sections(&md, "Robustness")
-        .into_iter()
-        .map(|(caption, markdown)| Block::Table { caption, markdown })
-        .collect();
+    let mut blocks = experiments::html::table_blocks(&md, "Robustness");
     let summary = rep.summary_figure()?;
     write_bytes(&out.join("summary.svg"), summary.as_bytes())?;
     blocks.insert(

@@ -130,9 +130,16 @@ pub fn main(args: RunArgs) -> Result<()> {
             write_bytes(&dir.join("weights").join(format!("{}.txt", slug(&r.model))), w.as_bytes())?;
         }
     }
+    use experiments::html::Block;
     let figures = write_figures(&dir, &cfg, &vehicle, &rows)?;
     // For those who read Markdown: the tables and the same figures.
-    let links: String = figures.iter().map(|(file, caption)| format!("![{caption}]({file})\n\n")).collect();
+    let links: String = figures
+        .iter()
+        .map(|b| match b {
+            Block::Figure { file, caption, .. } => format!("![{caption}]({file})\n\n"),
+            Block::Table { .. } => String::new(),
+        })
+        .collect();
     write_text(
         "summary.md",
         &format!(
@@ -144,15 +151,7 @@ pub fn main(args: RunArgs) -> Result<()> {
     // The report page, the figures inline: written last, when everything it shows exists. The
     // summary and the MAE first (which controller flies best where), then the figures, then the
     // other tables.
-    use experiments::html::Block;
-    let mut figures = figures
-        .into_iter()
-        .map(|(file, caption)| {
-            let svg = std::fs::read_to_string(dir.join(&file)).with_context(|| format!("reading {file}"))?;
-            Ok(Block::Figure { file, caption, svg })
-        })
-        .collect::<Result<Vec<_>>>()?
-        .into_iter();
+    let mut figures = figures.into_iter();
     let mut tables = experiments::html::sections(&table, "MAE").into_iter().map(|(h, markdown)| {
         Block::Table { caption: format!("{h} of every row (click a header to sort)"), markdown }
     });
@@ -191,14 +190,14 @@ pub fn main(args: RunArgs) -> Result<()> {
 
 /// Figures 4 (paths) and 6-9 (errors) per condition, each with the best flight of each
 /// controller family (at most six series), 5 (states of the best PID-type and the best PINN
-/// flight of the ideal world) and the summary of every row; returns each file with its caption,
-/// in the order the report shows them.
+/// flight of the ideal world) and the summary of every row; returns each as the report page's
+/// figure (file, caption, SVG), in the order the page shows them.
 fn write_figures(
     dir: &Path,
     cfg: &flight::config::ExperimentConfig,
     vehicle: &Vehicle,
     rows: &[experiments::bench::RunRow],
-) -> Result<Vec<(String, String)>> {
+) -> Result<Vec<experiments::html::Block>> {
     use experiments::figures::{
         Series, SummaryEntry, best_of_each_family, errors_figure, path_figure, states_figure, summary_figure,
     };
@@ -227,9 +226,9 @@ fn write_figures(
         }
     }
     let mut figures = Vec::new();
-    let mut write = |name: String, caption: String, svg: String| -> Result<()> {
-        write_bytes(&dir.join(&name), svg.as_bytes())?;
-        figures.push((name, caption));
+    let mut write = |file: String, caption: String, svg: String| -> Result<()> {
+        write_bytes(&dir.join(&file), svg.as_bytes())?;
+        figures.push(experiments::html::Block::Figure { file, caption, svg });
         Ok(())
     };
     let summary: Vec<SummaryEntry> = rows

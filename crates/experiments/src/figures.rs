@@ -128,11 +128,14 @@ const OTHERS: [RGBColor; 8] = [
 /// of the colours of no controller.
 pub fn family_color(name: &str, fallback: usize) -> RGBColor {
     match family(name) {
-        Some("PINN") => PINN_OPTIMIZERS
-            .iter()
-            .find(|(o, _)| name.contains(&format!("({o}")))
-            .map_or(FAMILIES[5].1, |(_, c)| *c),
-        Some(f) => FAMILIES.iter().find(|(g, _)| *g == f).expect("a family").1,
+        Some(f) => {
+            let family = FAMILIES.iter().find(|(g, _)| *g == f).expect("a family").1;
+            let optimizer = PINN_OPTIMIZERS.iter().find(|(o, _)| name.contains(&format!("({o}")));
+            match optimizer {
+                Some((_, c)) if f == "PINN" => *c,
+                _ => family,
+            }
+        }
         None => OTHERS[fallback % OTHERS.len()],
     }
 }
@@ -185,7 +188,7 @@ fn range(values: impl Iterator<Item = f64>) -> std::ops::Range<f64> {
 /// and the end (for another duration than the star's 25.2 s, at the same fractions of it), and the
 /// whole path in 3D (axes x, z up, y). The axes follow the reference and the flights that did not
 /// crash (equal scales in x and y); a crashed flight is drawn up to its crash and marked there
-/// with a cross and its time.
+/// with a cross, its time in the legend.
 pub fn path_figure(path: &Path, series: &[Series<'_>]) -> Result<String, FigureError> {
     let e = err("the path figure");
     let duration = path.duration();
@@ -238,10 +241,7 @@ pub fn path_figure(path: &Path, series: &[Series<'_>]) -> Result<String, FigureE
                     .take_while(|p| p.t <= t_end + 1e-9)
                     .map(|p| (p.state[idx::POS], p.state[idx::POS + 1]))
                     .collect();
-                let label = match s.crash_s {
-                    Some(t) => format!("{} (crashed at {t:.2} s)", s.name),
-                    None => s.name.to_string(),
-                };
+                let label = legend_label(s.name, s.crash_s);
                 chart
                     .draw_series(LineSeries::new(pts.iter().copied(), c.stroke_width(2)))
                     .map_err(&e)?
@@ -296,6 +296,14 @@ pub fn path_figure(path: &Path, series: &[Series<'_>]) -> Result<String, FigureE
         root.present().map_err(&e)?;
     }
     Ok(svg)
+}
+
+/// A series' legend entry: its name, and its crash time if it crashed.
+fn legend_label(name: &str, crash_s: Option<f64>) -> String {
+    match crash_s {
+        Some(t) => format!("{name} (crashed at {t:.2} s)"),
+        None => name.to_string(),
+    }
 }
 
 /// A crash's mark: a cross at `at` (the legend gives the time).
@@ -361,10 +369,7 @@ fn time_panels(
                 for (j, piece) in pieces.into_iter().enumerate() {
                     let drawn = chart.draw_series(LineSeries::new(piece, c.stroke_width(1))).map_err(&e)?;
                     if k == 0 && j == 0 {
-                        let label = match crashed(i) {
-                            Some(t) => format!("{name} (crashed at {t:.2} s)"),
-                            None => name.to_string(),
-                        };
+                        let label = legend_label(name, crashed(i));
                         drawn
                             .label(label)
                             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c));

@@ -132,6 +132,11 @@ pub fn sections(md: &str, default: &str) -> Vec<(String, String)> {
     out
 }
 
+/// The tables of Markdown with `#` headings ([`sections`]) as table blocks, each under its heading.
+pub fn table_blocks(md: &str, default: &str) -> Vec<Block> {
+    sections(md, default).into_iter().map(|(caption, markdown)| Block::Table { caption, markdown }).collect()
+}
+
 /// The SVG of a figure as an inline element (an XML declaration, if any, dropped).
 fn inline_svg(svg: &str) -> &str {
     match svg.find("<svg") {

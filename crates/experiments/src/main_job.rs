@@ -54,13 +54,13 @@ pub fn run(
         // Each PINN also around the cascade tuned for these conditions: its honest best there.
         if let Some((name, cascade)) = &pinn_realistic_cascade {
             let tuned = Bench { pinn_cascade: cascade, ..bench };
+            // A path names the cascade by its file's stem (`cf-pid-realistic`).
+            let short = std::path::Path::new(name)
+                .file_stem()
+                .map_or(name.clone(), |s| s.to_string_lossy().into_owned());
             for i in baselines.len()..ideal_rows {
                 if rows[i].weights.is_some() {
                     let mut again = tuned.again_in(&rows[i], None, &conditions, r.seed)?;
-                    // A path names the cascade by its file's stem (`cf-pid-realistic`).
-                    let short = std::path::Path::new(name)
-                        .file_stem()
-                        .map_or(name.clone(), |s| s.to_string_lossy().into_owned());
                     again.model = format!("{} in {short}", rows[i].model);
                     rows.push(again);
                 }

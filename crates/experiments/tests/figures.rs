@@ -57,14 +57,14 @@ fn a_crashed_flight_does_not_set_the_axes_and_is_marked() {
         Series::new("PID (pid-tuned)", &good),
         Series { crash_s: Some(1.0), ..Series::new("LQR (lqr)", &bad) },
     ];
-    for svg in [
-        path_figure(&p, &marked).unwrap(),
-        errors_figure(&p, &control_pid::FlatModel::of(&quad_dynamics::Vehicle::paper()), &marked).unwrap(),
-    ] {
-        let largest = numbers(&svg).into_iter().map(f64::abs).fold(0.0, f64::max);
-        assert!(largest < 10.0, "an axis reaches {largest}: the crashed flight set it");
-        assert!(svg.contains("crashed at 1.00 s"), "the legend names the crash");
-    }
+    let svg = path_figure(&p, &marked).unwrap();
+    let largest = numbers(&svg).into_iter().map(f64::abs).fold(0.0, f64::max);
+    assert!(largest < 10.0, "an axis reaches {largest}: the crashed flight set it");
+    assert!(svg.contains("crashed at 1.00 s"), "the legend names the crash");
+    // The errors figure's axes are log10 |e| (the crashed flight's 100 m would be 2: no tick tells
+    // it apart); what can fail there is the legend.
+    let model = control_pid::FlatModel::of(&quad_dynamics::Vehicle::paper());
+    assert!(errors_figure(&p, &model, &marked).unwrap().contains("crashed at 1.00 s"));
     // The same flight not marked as crashed sets the path figure's axes: the test can fail.
     let unmarked = [Series::new("PID (pid-tuned)", &good), Series::new("LQR (lqr)", &bad)];
     let largest = numbers(&path_figure(&p, &unmarked).unwrap()).into_iter().map(f64::abs).fold(0.0, f64::max);

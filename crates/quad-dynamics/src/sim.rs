@@ -35,7 +35,7 @@ impl Default for SimOptions {
 }
 
 /// Tolerance for comparing tick and breakpoint times, s.
-const TIME_EPS: f64 = 1e-9;
+pub(crate) const TIME_EPS: f64 = 1e-9;
 
 /// The slowest controller rate, Hz (a controller slower than once a second flies nothing).
 pub const MIN_TICK_HZ: f64 = 1.0;
@@ -193,14 +193,7 @@ where
         let t = opts.tick_time(k);
         let command = controller(&Tick { t, state: &x, plant, wind, acting: &active });
         pending.push_back((t + opts.latency_s, command));
-        // Commands due now take effect before the state is recorded.
-        while let Some(&(ta, c)) = pending.front() {
-            if ta > t + TIME_EPS {
-                break;
-            }
-            active = c;
-            pending.pop_front();
-        }
+        take_due(&mut pending, t, &mut active);
         samples.push(Sample { t, state: x, command, rotor_speeds: plant.rotor_speeds(&x, &active) });
         if k == n {
             break;
@@ -231,6 +224,18 @@ where
         }
     }
     Ok(Trajectory { samples, stats: memory.stats })
+}
+
+/// Commands due at `t` (their latency passed) take effect, in order: the last of them is `active`
+/// (before the state at `t` is recorded).
+pub(crate) fn take_due(pending: &mut VecDeque<(f64, RotorCommand)>, t: f64, active: &mut RotorCommand) {
+    while let Some(&(ta, c)) = pending.front() {
+        if ta > t + TIME_EPS {
+            break;
+        }
+        *active = c;
+        pending.pop_front();
+    }
 }
 
 /// Integrates `plant` from `t0` to `t1` with the command `u` held, in equal substeps of at most

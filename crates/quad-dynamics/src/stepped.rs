@@ -54,7 +54,7 @@ use crate::error::{DynamicsError, Validator};
 use crate::integrate::OdeState;
 use crate::params::Vehicle;
 use crate::plant::RotorCommand;
-use crate::sim::{Sample, SimOptions, Trajectory};
+use crate::sim::{Sample, SimOptions, Trajectory, take_due};
 use crate::state::{StateVector, idx};
 
 /// Relative tolerance between a flight's tick period and a stepped plant's step.
@@ -78,9 +78,10 @@ pub trait SteppedPlant {
 pub trait PlantRun {
     /// Advances one step with the rotor speed command `u` (rad/s) held; returns the state after
     /// it, in the layout of [`crate::state`] (rotor speeds in `idx::ROTOR..`: those acting).
+    /// [`simulate_stepped`] stops with [`DynamicsError::NonFinite`] when it is not finite.
     ///
     /// # Errors
-    /// [`DynamicsError::NonFinite`] when the state stops being finite.
+    /// Whatever the model cannot do from there.
     fn step(&mut self, u: &RotorCommand) -> Result<StateVector, DynamicsError>;
 }
 
@@ -132,24 +133,14 @@ where
         let t = opts.tick_time(k);
         let command = controller(t, &x);
         pending.push_back((t + opts.latency_s, command));
-        while let Some(&(ta, c)) = pending.front() {
-            if ta > t + 1e-9 {
-                break;
-            }
-            active = c;
-            pending.pop_front();
-        }
+        take_due(&mut pending, t, &mut active);
         let rotor_speeds = std::array::from_fn(|i| x[idx::ROTOR + i].clamp(lo, hi));
         samples.push(Sample { t, state: x, command, rotor_speeds });
         if k == n {
             break;
         }
-        x = run.step(&active).map_err(|e| match e {
-            DynamicsError::NonFinite { component, .. } => {
-                DynamicsError::NonFinite { t_s: opts.tick_time(k + 1), component }
-            }
-            e => e,
-        })?;
+        x = run.step(&active)?;
+        // The loop judges finiteness (and gives the time), not each plant.
         if let Some(component) = x.first_non_finite() {
             return Err(DynamicsError::NonFinite { t_s: opts.tick_time(k + 1), component });
         }

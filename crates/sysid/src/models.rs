@@ -74,8 +74,7 @@ pub fn filtered_thrusts(
     vbat_v: &[f64],
     dt_s: f64,
 ) -> Vec<[f64; 4]> {
-    let tau = model.motor_time_constant_s();
-    let alpha = if tau > 0.0 { 1.0 - (-dt_s / tau).exp() } else { 1.0 };
+    let alpha = lag_alpha(model.motor_time_constant_s(), dt_s);
     let mut out: Vec<[f64; 4]> = Vec::with_capacity(pwm.len());
     for (k, (u, v)) in pwm.iter().zip(vbat_v).enumerate() {
         let ss = model.rotor_thrusts_n(u, *v);
@@ -87,6 +86,12 @@ pub fn filtered_thrusts(
         }
     }
     out
+}
+
+/// The motor lag's weight of a new command over a step `dt_s` held: `1 - exp(-dt / tau)`, 1
+/// without lag (`tau` = 0).
+pub fn lag_alpha(tau_s: f64, dt_s: f64) -> f64 {
+    if tau_s > 0.0 { 1.0 - (-dt_s / tau_s).exp() } else { 1.0 }
 }
 
 /// Roll and pitch torques from the rotor thrusts (see the module docs), N m.
@@ -102,8 +107,10 @@ pub fn yaw_combination(thrusts_n: &[f64; 4]) -> f64 {
     -t1 + t2 - t3 + t4
 }
 
-/// Thrust of one rotor as a function of `x = PWM / pwm_full * V` (V) or of the raw PWM.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// Thrust of one rotor as a function of `x = PWM / pwm_full * V` (V) or of the raw PWM. In a model
+/// file (`crate::plant`): `{"form": "quadratic", "k_t": ...}` and likewise.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(tag = "form", rename_all = "snake_case", deny_unknown_fields)]
 pub enum ThrustMap {
     /// `T = k_T x^2`, `k_T` in N/V^2.
     Quadratic {

@@ -191,14 +191,15 @@ pub struct MultiStepReport {
 /// A learned rotational model on the identified translation (see the module docs).
 #[derive(Debug, Clone, PartialEq)]
 pub struct MultiStep {
-    name: String,
-    variant: Variant,
-    base: OutputError,
-    net: Dense,
-    params: Vec<f64>,
-    history: usize,
-    x_mean: Vec<f64>,
-    x_scale: Vec<f64>,
+    // Crate-visible for the model file (crate::plant), which writes and reads every field.
+    pub(crate) name: String,
+    pub(crate) variant: Variant,
+    pub(crate) base: OutputError,
+    pub(crate) net: Dense,
+    pub(crate) params: Vec<f64>,
+    pub(crate) history: usize,
+    pub(crate) x_mean: Vec<f64>,
+    pub(crate) x_scale: Vec<f64>,
 }
 
 /// The three torque combinations of the rotor thrusts: roll and pitch torque (N m), yaw (N).
@@ -225,35 +226,7 @@ fn oe_angular(oe: &OutputError, u: impl Fn(usize) -> [f64; 3], r: usize, w: &Vec
     })
 }
 
-/// What a model file stores of a [`MultiStep`] besides its weights and physics.
-pub(crate) struct Parts<'a> {
-    pub(crate) net: &'a Dense,
-    pub(crate) history: usize,
-    pub(crate) x_mean: &'a [f64],
-    pub(crate) x_scale: &'a [f64],
-}
-
 impl MultiStep {
-    /// The network, history and standardisation (for the model file).
-    pub(crate) fn parts(&self) -> Parts<'_> {
-        Parts { net: &self.net, history: self.history, x_mean: &self.x_mean, x_scale: &self.x_scale }
-    }
-
-    /// The model of a model file's parts (checked by the reader: lengths and finiteness).
-    #[allow(clippy::too_many_arguments)]
-    pub(crate) fn from_parts(
-        name: &str,
-        variant: Variant,
-        base: OutputError,
-        net: Dense,
-        params: Vec<f64>,
-        history: usize,
-        x_mean: Vec<f64>,
-        x_scale: Vec<f64>,
-    ) -> Self {
-        MultiStep { name: name.to_string(), variant, base, net, params, history, x_mean, x_scale }
-    }
-
     /// The model with other weights (the same architecture and standardisation): what the
     /// gradient check perturbs.
     ///

@@ -44,8 +44,9 @@ use crate::models::{
 use crate::protocol::{STEPS, start_points};
 use crate::signals::Signals;
 
-/// The per-axis rotational model.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// The per-axis rotational model (in a model file, `crate::plant`, as its fields).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct AxisModel {
     /// Input gain `g` (rad/s^2 per N m, yaw per N).
     pub gain: f64,

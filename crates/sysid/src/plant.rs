@@ -39,14 +39,15 @@
 
 use nalgebra::{UnitQuaternion, Vector3};
 use pinn_core::{Activation, Dense, DenseConfig};
+use quad_dynamics::integrate::OdeState;
 use quad_dynamics::params::{Layout, RawVehicle};
 use quad_dynamics::rotation::euler_from_rotation;
-use quad_dynamics::state::idx;
+use quad_dynamics::state::QuadState;
 use quad_dynamics::{DynamicsError, PlantRun, RotorCommand, StateVector, SteppedPlant, Vehicle};
 use serde::{Deserialize, Serialize};
 
 use crate::error::SysIdError;
-use crate::models::{Accel, AccelModel, Identified, RotationalCoefficients, State, ThrustMap};
+use crate::models::{Accel, AccelModel, Identified, RotationalCoefficients, State, ThrustMap, lag_alpha};
 use crate::multistep::{MAX_HISTORY, MultiStep, Variant};
 use crate::output_error::{AxisModel, OutputError};
 
@@ -203,18 +204,15 @@ impl FlightModel {
         let id = &oe.base;
         let network = match &self.rotation {
             Rotation::OutputError(_) => None,
-            Rotation::MultiStep(m) => {
-                let parts = m.parts();
-                Some(NetworkFile {
-                    variant: m.variant().name().to_string(),
-                    hidden: parts.net.config().hidden.clone(),
-                    activation: parts.net.config().activation.name().to_string(),
-                    history_steps: parts.history,
-                    x_mean: parts.x_mean.to_vec(),
-                    x_scale: parts.x_scale.to_vec(),
-                    params: m.params().to_vec(),
-                })
-            }
+            Rotation::MultiStep(m) => Some(NetworkFile {
+                variant: m.variant.name().to_string(),
+                hidden: m.net.config().hidden.clone(),
+                activation: m.net.config().activation.name().to_string(),
+                history_steps: m.history,
+                x_mean: m.x_mean.clone(),
+                x_scale: m.x_scale.clone(),
+                params: m.params.clone(),
+            }),
         };
         ModelFileV1 {
             format: MODEL_FORMAT.to_string(),
@@ -225,11 +223,7 @@ impl FlightModel {
             vehicle: self.raw_vehicle.clone(),
             translation: TranslationFile {
                 mass_kg: id.mass_kg,
-                thrust: match id.thrust {
-                    ThrustMap::Quadratic { k_t } => ThrustFile::Quadratic { k_t },
-                    ThrustMap::Polynomial { a, b, c } => ThrustFile::Polynomial { a, b, c },
-                    ThrustMap::PwmPolynomial { a, b, c } => ThrustFile::PwmPolynomial { a, b, c },
-                },
+                thrust: id.thrust,
                 drag_h_kg_s: id.drag_h_kg_s,
                 drag_z_kg_s: id.drag_z_kg_s,
                 motor_tau_s: id.motor_tau_s,
@@ -239,13 +233,7 @@ impl FlightModel {
                 one_step_gyro: id.rotational.gyro.into(),
                 one_step_bias_rad_s2: id.rotational.bias_rad_s2.into(),
             },
-            rotation: oe.axes.map(|a| AxisFile {
-                gain: a.gain,
-                damping_1_s: a.damping_1_s,
-                bias_rad_s2: a.bias_rad_s2,
-                delay_steps: a.delay_steps,
-                rms_rad_s: a.rms_rad_s,
-            }),
+            rotation: oe.axes,
             network,
         }
     }
@@ -285,21 +273,19 @@ impl SteppedPlant for FlightModel {
     }
 
     fn start(&self, x0: &StateVector) -> Result<Box<dyn PlantRun + '_>, DynamicsError> {
-        if let Some(component) = (0..x0.len()).find(|&i| !x0[i].is_finite()) {
+        if let Some(component) = x0.first_non_finite() {
             return Err(DynamicsError::NonFinite { t_s: 0.0, component });
         }
-        let e = quad_dynamics::state::block(x0, idx::EULER);
+        let q = QuadState::from_vector(x0);
         let state = State {
-            position_m: quad_dynamics::state::block(x0, idx::POS),
-            velocity_m_s: quad_dynamics::state::block(x0, idx::VEL),
-            attitude: UnitQuaternion::from_euler_angles(e.x, e.y, e.z),
-            body_rate_rad_s: quad_dynamics::state::block(x0, idx::OMEGA),
+            position_m: q.position,
+            velocity_m_s: q.velocity,
+            attitude: UnitQuaternion::from_euler_angles(q.euler.x, q.euler.y, q.euler.z),
+            body_rate_rad_s: q.omega,
         };
-        let speeds: RotorCommand = std::array::from_fn(|i| x0[idx::ROTOR + i]);
-        let tau = self.motor_time_constant_s();
-        let alpha = if tau > 0.0 { 1.0 - (-self.step_s / tau).exp() } else { 1.0 };
+        let alpha = lag_alpha(self.motor_time_constant_s(), self.step_s);
         let mut thrusts = Vec::with_capacity(2 * KEEP_ROWS);
-        thrusts.push(self.thrusts(&speeds));
+        thrusts.push(self.thrusts(&q.rotor_speeds));
         Ok(Box::new(ModelRun { model: self, state, thrusts, alpha }))
     }
 }
@@ -316,7 +302,6 @@ struct ModelRun<'a> {
 impl PlantRun for ModelRun<'_> {
     fn step(&mut self, u: &RotorCommand) -> Result<StateVector, DynamicsError> {
         let m = self.model;
-        let dt = m.step_s;
         let ss = m.thrusts(u);
         let last = *self.thrusts.last().expect("a row");
         self.thrusts.push(std::array::from_fn(|i| last[i] + self.alpha * (ss[i] - last[i])));
@@ -327,25 +312,22 @@ impl PlantRun for ModelRun<'_> {
         let row = self.thrusts.len() - 1;
         let s = &mut self.state;
         let a = m.accel_at(s, &self.thrusts, row);
-        s.body_rate_rad_s += dt * a.angular_body_rad_s2;
-        s.attitude *= UnitQuaternion::from_scaled_axis(s.body_rate_rad_s * dt);
-        s.velocity_m_s += dt * a.linear_world_m_s2;
-        s.position_m += dt * s.velocity_m_s;
-        let mut x = StateVector::zeros();
-        x.fixed_rows_mut::<3>(idx::POS).copy_from(&s.position_m);
-        x.fixed_rows_mut::<3>(idx::VEL).copy_from(&s.velocity_m_s);
-        x.fixed_rows_mut::<3>(idx::EULER)
-            .copy_from(&euler_from_rotation(s.attitude.to_rotation_matrix().matrix()));
-        x.fixed_rows_mut::<3>(idx::OMEGA).copy_from(&s.body_rate_rad_s);
+        crate::protocol::step(s, &a, m.step_s, true);
         let b = m.vehicle.thrust_coeff;
         let t = &self.thrusts[row];
+        let mut rotor_speeds = [0.0; 4];
         for j in 0..4 {
-            x[idx::ROTOR + (j + 1) % 4] = (t[j].max(0.0) / b).sqrt();
+            rotor_speeds[(j + 1) % 4] = (t[j].max(0.0) / b).sqrt();
         }
-        if let Some(component) = (0..x.len()).find(|&i| !x[i].is_finite()) {
-            return Err(DynamicsError::NonFinite { t_s: 0.0, component });
+        Ok(QuadState {
+            position: s.position_m,
+            velocity: s.velocity_m_s,
+            euler: euler_from_rotation(s.attitude.to_rotation_matrix().matrix()),
+            omega: s.body_rate_rad_s,
+            rotor_speeds,
+            rotor_accels: [0.0; 4],
         }
-        Ok(x)
+        .to_vector())
     }
 }
 
@@ -359,7 +341,7 @@ struct ModelFileV1 {
     step_s: f64,
     vehicle: RawVehicle,
     translation: TranslationFile,
-    rotation: [AxisFile; 3],
+    rotation: [AxisModel; 3],
     network: Option<NetworkFile>,
 }
 
@@ -367,7 +349,7 @@ struct ModelFileV1 {
 #[serde(deny_unknown_fields)]
 struct TranslationFile {
     mass_kg: f64,
-    thrust: ThrustFile,
+    thrust: ThrustMap,
     drag_h_kg_s: f64,
     drag_z_kg_s: f64,
     motor_tau_s: f64,
@@ -377,24 +359,6 @@ struct TranslationFile {
     one_step_gain: [f64; 3],
     one_step_gyro: [f64; 3],
     one_step_bias_rad_s2: [f64; 3],
-}
-
-#[derive(Serialize, Deserialize)]
-#[serde(tag = "form", rename_all = "snake_case", deny_unknown_fields)]
-enum ThrustFile {
-    Quadratic { k_t: f64 },
-    Polynomial { a: f64, b: f64, c: f64 },
-    PwmPolynomial { a: f64, b: f64, c: f64 },
-}
-
-#[derive(Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct AxisFile {
-    gain: f64,
-    damping_1_s: f64,
-    bias_rad_s2: f64,
-    delay_steps: usize,
-    rms_rad_s: f64,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -426,8 +390,8 @@ impl ModelFileV1 {
             }
         }
         let thrust = match tr.thrust {
-            ThrustFile::Quadratic { k_t } => [k_t, 0.0, 0.0],
-            ThrustFile::Polynomial { a, b, c } | ThrustFile::PwmPolynomial { a, b, c } => [a, b, c],
+            ThrustMap::Quadratic { k_t } => [k_t, 0.0, 0.0],
+            ThrustMap::Polynomial { a, b, c } | ThrustMap::PwmPolynomial { a, b, c } => [a, b, c],
         };
         if thrust.iter().any(|v| !v.is_finite()) {
             return Err(bad("translation.thrust", format!("{thrust:?}"), "finite coefficients"));
@@ -499,11 +463,7 @@ impl ModelFileV1 {
         let tr = &self.translation;
         let base = Identified {
             mass_kg: tr.mass_kg,
-            thrust: match tr.thrust {
-                ThrustFile::Quadratic { k_t } => ThrustMap::Quadratic { k_t },
-                ThrustFile::Polynomial { a, b, c } => ThrustMap::Polynomial { a, b, c },
-                ThrustFile::PwmPolynomial { a, b, c } => ThrustMap::PwmPolynomial { a, b, c },
-            },
+            thrust: tr.thrust,
             drag_h_kg_s: tr.drag_h_kg_s,
             drag_z_kg_s: tr.drag_z_kg_s,
             motor_tau_s: tr.motor_tau_s,
@@ -515,19 +475,7 @@ impl ModelFileV1 {
             },
             pwm_full: tr.pwm_full,
         };
-        let oe = OutputError {
-            base,
-            axes: std::array::from_fn(|i| {
-                let a = &self.rotation[i];
-                AxisModel {
-                    gain: a.gain,
-                    damping_1_s: a.damping_1_s,
-                    bias_rad_s2: a.bias_rad_s2,
-                    delay_steps: a.delay_steps,
-                    rms_rad_s: a.rms_rad_s,
-                }
-            }),
-        };
+        let oe = OutputError { base, axes: self.rotation };
         let Some(n) = &self.network else { return Ok(Rotation::OutputError(oe)) };
         let variant = *Variant::ALL.iter().find(|v| v.name() == n.variant).expect("checked");
         let net = Dense::new(DenseConfig {
@@ -543,15 +491,15 @@ impl ModelFileV1 {
                 "as many weights as the network has (hidden, history_steps)",
             ));
         }
-        Ok(Rotation::MultiStep(MultiStep::from_parts(
-            &self.name,
+        Ok(Rotation::MultiStep(MultiStep {
+            name: self.name.clone(),
             variant,
-            oe,
+            base: oe,
             net,
-            n.params.clone(),
-            n.history_steps,
-            n.x_mean.clone(),
-            n.x_scale.clone(),
-        )))
+            params: n.params.clone(),
+            history: n.history_steps,
+            x_mean: n.x_mean.clone(),
+            x_scale: n.x_scale.clone(),
+        }))
     }
 }

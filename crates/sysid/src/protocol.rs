@@ -27,7 +27,7 @@
 
 use nalgebra::UnitQuaternion;
 
-use crate::models::{AccelModel, State, filtered_thrusts};
+use crate::models::{Accel, AccelModel, State, filtered_thrusts};
 use crate::signals::Signals;
 
 /// Steps of a rollout (0.5 s at 100 Hz).
@@ -150,16 +150,23 @@ pub fn rollout(predictor: &Predictor<'_>, sig: &Signals, thrusts: &[[f64; 4]], s
         .map(|j| {
             if let Some(model) = predictor.model() {
                 let a = model.accel_at(&s, thrusts, start + j);
-                if matches!(predictor, Predictor::Model(_)) {
-                    s.body_rate_rad_s += dt * a.angular_body_rad_s2;
-                }
-                s.attitude *= UnitQuaternion::from_scaled_axis(s.body_rate_rad_s * dt);
-                s.velocity_m_s += dt * a.linear_world_m_s2;
-                s.position_m += dt * s.velocity_m_s;
+                step(&mut s, &a, dt, matches!(predictor, Predictor::Model(_)));
             }
             s
         })
         .collect()
+}
+
+/// The protocol's step of `dt` with the accelerations `a` (semi-implicit Euler, see the module
+/// docs); `with_rate`: the angular acceleration turns the body rate (false: the rate is held, as
+/// `physics-zero-rate`). What the rollouts and the models flown as plants ([`crate::plant`]) do.
+pub fn step(s: &mut State, a: &Accel, dt: f64, with_rate: bool) {
+    if with_rate {
+        s.body_rate_rad_s += dt * a.angular_body_rad_s2;
+    }
+    s.attitude *= UnitQuaternion::from_scaled_axis(s.body_rate_rad_s * dt);
+    s.velocity_m_s += dt * a.linear_world_m_s2;
+    s.position_m += dt * s.velocity_m_s;
 }
 
 /// The error norms of a predicted state against the measured one at row `k`, in the order of

@@ -179,11 +179,8 @@ impl Report {
             write_bytes(&dir.join(name), svg.as_bytes())?;
         }
         // The page of it all, last: the tables, then the figures inline.
-        use crate::html::{Block, Page, page, sections};
-        let mut blocks: Vec<Block> = sections(&self.markdown, "Tables")
-            .into_iter()
-            .map(|(caption, markdown)| Block::Table { caption, markdown })
-            .collect();
+        use crate::html::{Block, Page, page, table_blocks};
+        let mut blocks = table_blocks(&self.markdown, "Tables");
         blocks.extend(self.figures.iter().map(|(file, svg)| Block::Figure {
             file: file.clone(),
             caption: file.trim_end_matches(".svg").replace('_', " "),
