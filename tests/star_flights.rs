@@ -122,3 +122,40 @@ fn realistic_se3_and_lqr_fly_on_the_ekf_estimate_within_their_bounds() {
         }
     }
 }
+
+const MPC: &str = include_str!("../configs/controllers/mpc-start.toml");
+const MPC_REALISTIC: &str = include_str!("../configs/controllers/mpc-realistic.toml");
+
+fn realistic() -> Conditions {
+    let vehicle = Vehicle::paper();
+    let cfg = ExperimentConfig::star();
+    Conditions::new(cfg.conditions.clone(), &cfg.sim.options(), &vehicle).unwrap()
+}
+
+#[test]
+fn the_mpc_flies_the_star_within_twice_pid_ff_and_with_motors_twice_slower() {
+    let (mpc, pidff) = (flight(MPC, Perturbation::default()), flight(PIDFF, Perturbation::default()));
+    let position = |f: &Flight| (0..3).map(|i| mae(f, i)).sum::<f64>() / 3.0;
+    assert!(mpc.crash.is_none() && mpc.clipped_ticks == 0, "{:?}", mpc.crash);
+    assert!(
+        position(&mpc) <= 2.0 * position(&pidff),
+        "{} against PID+FF {}",
+        position(&mpc),
+        position(&pidff)
+    );
+    // Its model has the motors: twice slower motors are a model error it flies through (the LQR,
+    // whose design has none, crashes: docs/robustness.md).
+    let slow = flight(MPC, Perturbation { motor_slowdown: 2.0, ..Perturbation::default() });
+    assert!(slow.crash.is_none(), "{:?}", slow.crash);
+    assert!(position(&slow) < 2e-3, "{:?}", slow.metrics);
+}
+
+#[test]
+fn the_offset_free_mpc_flies_on_the_ekf_in_turbulence_and_the_same_seed_gives_the_same_flight() {
+    let conditions = realistic();
+    let a = flight_in(MPC_REALISTIC, &conditions, 3);
+    assert!(a.crash.is_none(), "{:?}", a.crash);
+    assert!(mae(&a, 0) < 0.02 && mae(&a, 1) < 0.02 && mae(&a, 2) < 0.01, "{:?}", a.metrics);
+    let b = flight_in(MPC_REALISTIC, &conditions, 3);
+    assert_eq!(a.record.samples, b.record.samples, "the same seed, the same flight");
+}

@@ -60,7 +60,9 @@ pub struct TuneArgs {
 
 pub fn main(args: TuneArgs) -> Result<()> {
     use control_pid::RawController;
-    use experiments::tune::{filter_knobs, gain_knobs, lqr_knobs, order_knobs, se3_knobs, tune_in};
+    use experiments::tune::{
+        filter_knobs, gain_knobs, lqr_knobs, mpc_knobs, order_knobs, se3_knobs, tune_in,
+    };
     use flight::config::{ExperimentConfig, STAR_TOML};
     use flight::trajectory::Path;
     if args.max_evals == 0 {
@@ -131,6 +133,10 @@ pub fn main(args: TuneArgs) -> Result<()> {
         RawController::Lqr(r) => {
             tune_in(r, &lqr_knobs(r), &vehicle, &path, &opts, world, evals, &mut progress)?
                 .map(RawController::Lqr)
+        }
+        RawController::Mpc(r) => {
+            tune_in(r, &mpc_knobs(), &vehicle, &path, &opts, world, evals, &mut progress)?
+                .map(RawController::Mpc)
         }
     };
     bar.finish_and_clear();

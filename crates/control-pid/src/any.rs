@@ -1,5 +1,5 @@
-//! Any controller file: the cascade (PID, FOPID, PID+FF), the geometric SE(3) controller or the
-//! LQR, chosen by the file's top-level `controller` key (absent: a cascade).
+//! Any controller file: the cascade (PID, FOPID, PID+FF), the geometric SE(3) controller, the
+//! LQR or the MPC, chosen by the file's top-level `controller` key (absent: a cascade).
 
 use quad_dynamics::Vehicle;
 use quad_dynamics::state::StateVector;
@@ -10,6 +10,7 @@ use crate::controller::{Controller, ControllerKind};
 use crate::error::ControlError;
 use crate::flatness::FlatOutput;
 use crate::lqr::{Lqr, LqrState, RawLqr};
+use crate::mpc::{Mpc, MpcState, RawMpc};
 use crate::se3::{Geometric, RawGeometric, Se3State};
 
 /// A controller file as written, of any kind.
@@ -22,6 +23,8 @@ pub enum RawController {
     Se3(RawGeometric),
     /// `controller = "lqr"`.
     Lqr(RawLqr),
+    /// `controller = "mpc"`.
+    Mpc(RawMpc),
 }
 
 #[derive(Deserialize)]
@@ -38,6 +41,7 @@ impl RawController {
             ControllerKind::Cascade => Self::Cascade(RawCascade::from_toml(text)?),
             ControllerKind::Se3 => Self::Se3(RawGeometric::from_toml(text)?),
             ControllerKind::Lqr => Self::Lqr(RawLqr::from_toml(text)?),
+            ControllerKind::Mpc => Self::Mpc(RawMpc::from_toml(text)?),
         })
     }
 
@@ -47,6 +51,7 @@ impl RawController {
             Self::Cascade(r) => toml::to_string(r),
             Self::Se3(r) => toml::to_string(r),
             Self::Lqr(r) => toml::to_string(r),
+            Self::Mpc(r) => toml::to_string(r),
         };
         text.expect("controller files are plain tables of numbers and strings")
     }
@@ -57,6 +62,7 @@ impl RawController {
             Self::Cascade(_) => ControllerKind::Cascade,
             Self::Se3(_) => ControllerKind::Se3,
             Self::Lqr(_) => ControllerKind::Lqr,
+            Self::Mpc(_) => ControllerKind::Mpc,
         }
     }
 
@@ -66,6 +72,7 @@ impl RawController {
             Self::Cascade(r) => &r.name,
             Self::Se3(r) => &r.name,
             Self::Lqr(r) => &r.name,
+            Self::Mpc(r) => &r.name,
         }
     }
 
@@ -75,8 +82,9 @@ impl RawController {
     /// Cascade: the velocity loop's `kp`, `ki`, `kd` (and output limit) times `m_to / m_from`, the
     /// rate loop's per axis times `J_to / J_from`. LQR: the thrust weight times
     /// `(m_from / m_to)^2`, the torque weights times `(J_from / J_to)^2` (Bryson's rule: the same
-    /// largest acceleration). SE(3): unchanged (its gains are per unit mass and inertia). The
-    /// provenance records the rescaling.
+    /// largest acceleration). SE(3): unchanged (its gains are per unit mass and inertia). MPC:
+    /// unchanged (its weights are on the state and the rotor speeds; its model is the vehicle).
+    /// The provenance records the rescaling.
     pub fn rescaled(&self, from: &Vehicle, to: &Vehicle) -> RawController {
         let m = to.mass_kg / from.mass_kg;
         let j = to.inertia.component_div(&from.inertia);
@@ -96,7 +104,7 @@ impl RawController {
                 scale(&mut r.velocity, [m; 3]);
                 scale(&mut r.rate, [j.x, j.y, j.z]);
             }
-            Self::Se3(_) => {}
+            Self::Se3(_) | Self::Mpc(_) => {}
             Self::Lqr(r) => {
                 r.weights.thrust /= m * m;
                 for i in 0..3 {
@@ -118,6 +126,7 @@ impl RawController {
             Self::Cascade(r) => (&mut r.name, &mut r.provenance),
             Self::Se3(r) => (&mut r.name, &mut r.provenance),
             Self::Lqr(r) => (&mut r.name, &mut r.provenance),
+            Self::Mpc(r) => (&mut r.name, &mut r.provenance),
         }
     }
 }
@@ -132,6 +141,8 @@ pub enum AnyController {
     Se3(Geometric),
     /// The LQR about hover.
     Lqr(Lqr),
+    /// The model-predictive controller.
+    Mpc(Mpc),
 }
 
 /// The state of an [`AnyController`].
@@ -144,6 +155,8 @@ pub enum AnyControllerState {
     Se3(Se3State),
     /// The LQR's.
     Lqr(LqrState),
+    /// The MPC's.
+    Mpc(MpcState),
 }
 
 impl AnyController {
@@ -153,6 +166,7 @@ impl AnyController {
             RawController::Cascade(r) => Self::Cascade(Cascade::new(r, vehicle, dt_s)?),
             RawController::Se3(r) => Self::Se3(Geometric::new(r, vehicle, dt_s)?),
             RawController::Lqr(r) => Self::Lqr(Lqr::new(r, vehicle, dt_s)?),
+            RawController::Mpc(r) => Self::Mpc(Mpc::new(r, vehicle, dt_s)?),
         })
     }
 
@@ -167,6 +181,7 @@ impl AnyController {
             Self::Cascade(c) => RawController::Cascade(c.raw().clone()),
             Self::Se3(c) => RawController::Se3(c.raw().clone()),
             Self::Lqr(c) => RawController::Lqr(c.raw().clone()),
+            Self::Mpc(c) => RawController::Mpc(c.raw().clone()),
         }
     }
 
@@ -176,6 +191,7 @@ impl AnyController {
             Self::Cascade(_) => ControllerKind::Cascade,
             Self::Se3(_) => ControllerKind::Se3,
             Self::Lqr(_) => ControllerKind::Lqr,
+            Self::Mpc(_) => ControllerKind::Mpc,
         }
     }
 
@@ -185,15 +201,33 @@ impl AnyController {
             Self::Cascade(c) => &c.raw().name,
             Self::Se3(c) => &c.raw().name,
             Self::Lqr(c) => &c.raw().name,
+            Self::Mpc(c) => &c.raw().name,
         }
     }
 
-    /// Whether it adds the flatness feedforward of the reference.
+    /// Whether it adds the flatness feedforward of the reference (the MPC's reference is the
+    /// flatness state: always).
     pub fn feedforward(&self) -> bool {
         match self {
             Self::Cascade(c) => c.feedforward(),
             Self::Se3(c) => c.feedforward(),
             Self::Lqr(c) => c.feedforward(),
+            Self::Mpc(_) => true,
+        }
+    }
+
+    /// One tick with the reference known ahead: `ahead(s)` is the flat output `s` seconds from
+    /// now. The MPC reads its horizon from it; the others read `ahead(0.0)`, exactly as
+    /// [`Controller::update`].
+    pub fn update_ahead(
+        &self,
+        state: &mut AnyControllerState,
+        ahead: &dyn Fn(f64) -> FlatOutput,
+        x: &StateVector,
+    ) -> CascadeCommand {
+        match (self, state) {
+            (Self::Mpc(c), AnyControllerState::Mpc(s)) => c.update_ahead(s, ahead, x),
+            (_, state) => self.update(state, &ahead(0.0), x),
         }
     }
 
@@ -217,6 +251,7 @@ impl Controller for AnyController {
             Self::Cascade(c) => AnyControllerState::Cascade(c.init(x)),
             Self::Se3(c) => AnyControllerState::Se3(c.init(x)),
             Self::Lqr(c) => AnyControllerState::Lqr(c.init(x)),
+            Self::Mpc(c) => AnyControllerState::Mpc(c.init(x)),
         }
     }
 
@@ -225,6 +260,7 @@ impl Controller for AnyController {
             (Self::Cascade(c), AnyControllerState::Cascade(s)) => c.update(s, r, x),
             (Self::Se3(c), AnyControllerState::Se3(s)) => c.update(s, r, x),
             (Self::Lqr(c), AnyControllerState::Lqr(s)) => c.update(s, r, x),
+            (Self::Mpc(c), AnyControllerState::Mpc(s)) => c.update(s, r, x),
             _ => panic!(
                 "controller and state variants differ: the state must come from this controller's init"
             ),
@@ -245,8 +281,11 @@ mod tests {
         assert_eq!(se3.kind(), ControllerKind::Se3);
         assert_eq!(RawController::from_toml(&se3.to_toml()).unwrap(), se3, "written files read back");
         assert_eq!(RawController::from_toml(&cascade.to_toml()).unwrap(), cascade);
-        let err = RawController::from_toml("controller = \"mpc\"\n").unwrap_err().to_string();
-        assert!(err.contains("mpc") && err.contains("se3") && err.contains("lqr"), "{err}");
+        let err = RawController::from_toml("controller = \"nmpc\"\n").unwrap_err().to_string();
+        assert!(err.contains("nmpc") && err.contains("mpc") && err.contains("lqr"), "{err}");
+        let mpc = RawController::from_toml(crate::mpc::REFERENCE_MPC_TOML).unwrap();
+        assert_eq!(mpc.kind(), ControllerKind::Mpc);
+        assert_eq!(RawController::from_toml(&mpc.to_toml()).unwrap(), mpc);
     }
 
     #[test]

@@ -46,6 +46,8 @@ pub enum ControllerKind {
     Se3,
     /// The LQR about hover ([`crate::Lqr`]).
     Lqr,
+    /// Nonlinear model-predictive control ([`crate::Mpc`]).
+    Mpc,
 }
 
 impl ControllerKind {
@@ -55,6 +57,7 @@ impl ControllerKind {
             Self::Cascade => "cascade",
             Self::Se3 => "se3",
             Self::Lqr => "lqr",
+            Self::Mpc => "mpc",
         }
     }
 

@@ -16,7 +16,10 @@
 //!   the flatness feedforward of the reference ([`se3`]).
 //! - [`Lqr`]: an LQR (optionally LQI) about hover, its gain from the continuous algebraic Riccati
 //!   equation ([`riccati`]) of the hover model.
-//! - [`AnyController`]: any of the three from a controller file (its `controller` key), and
+//! - [`Mpc`]: nonlinear model-predictive control by real-time iteration (one Gauss-Newton QP
+//!   per tick, condensed, input bounds by an active-set solver) on any [`quad_dynamics::Plant`]
+//!   model of the vehicle ([`mpc`]).
+//! - [`AnyController`]: any of the four from a controller file (its `controller` key), and
 //!   [`mix_prioritised`]: rotor allocation that gives up yaw, then thrust, before roll and pitch.
 //!
 //! ```
@@ -41,6 +44,7 @@ pub mod flatness;
 pub mod fopid;
 pub mod landing;
 pub mod lqr;
+pub mod mpc;
 pub mod pid;
 pub mod riccati;
 pub mod saturation;
@@ -54,6 +58,7 @@ pub use flatness::{FlatModel, FlatOutput, FlatState, flat_state};
 pub use fopid::{FoPid, FoPidConfig, FoPidState};
 pub use landing::{Landing, LandingConfig};
 pub use lqr::{Lqr, LqrState, RawLqr};
+pub use mpc::{Mpc, MpcState, MpcStats, RawMpc};
 pub use pid::{AntiWindup, Pid, PidConfig, PidState};
 pub use saturation::{Allocation, mix_prioritised};
 pub use se3::{Geometric, RawGeometric, Se3State};

@@ -378,13 +378,15 @@ struct TrainedRow {
     seed: u64,
 }
 
-/// `SE(3)` and `LQR` by kind; for a cascade `PID+FF` with feedforward, `FOPID` for a file named
+/// `SE(3)`, `LQR` and `MPC` by kind; for a cascade `PID+FF` with feedforward, `FOPID` for a file named
 /// fopid*, else `PID`.
 fn baseline_kind(name: &str, controller: &AnyController) -> &'static str {
     if controller.kind() == ControllerKind::Se3 {
         "SE(3)"
     } else if controller.kind() == ControllerKind::Lqr {
         "LQR"
+    } else if controller.kind() == ControllerKind::Mpc {
+        "MPC"
     } else if controller.feedforward() {
         "PID+FF"
     } else if name.contains("fopid") {

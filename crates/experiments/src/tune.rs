@@ -25,7 +25,7 @@
 //! halved); stop after `max_evals` evaluations or when the steps are small. Deterministic: the same
 //! start gives the same result.
 
-use control_pid::{AnyController, RawCascade, RawController, RawGeometric, RawLqr};
+use control_pid::{AnyController, RawCascade, RawController, RawGeometric, RawLqr, RawMpc};
 use quad_dynamics::{SimOptions, Vehicle};
 
 use flight::conditions::Conditions;
@@ -56,7 +56,7 @@ macro_rules! tunable {
         }
     )+};
 }
-tunable!(RawCascade => Cascade, RawGeometric => Se3, RawLqr => Lqr);
+tunable!(RawCascade => Cascade, RawGeometric => Se3, RawLqr => Lqr, RawMpc => Mpc);
 
 /// One tunable quantity of a controller file of type `R` (several entries moved together, such as
 /// x and y).
@@ -180,6 +180,36 @@ pub fn se3_knobs() -> Vec<Knob<RawGeometric>> {
         knob!(RawGeometric, "attitude.kr[yaw]", Gain, 50.0, |c| c.attitude.kr, [2]),
         knob!(RawGeometric, "attitude.kw[p,q]", Gain, 24.0, |c| c.attitude.kw, [0, 1]),
         knob!(RawGeometric, "attitude.kw[r]", Gain, 14.0, |c| c.attitude.kw, [2]),
+    ]
+}
+
+/// The weights of the MPC (x and y moved together; roll and pitch together); the horizon and the
+/// limits stay as written.
+pub fn mpc_knobs() -> Vec<Knob<RawMpc>> {
+    use KnobKind::Gain;
+    vec![
+        knob!(RawMpc, "weights.position[x,y]", Gain, 400.0, |c| c.weights.position, [0, 1]),
+        knob!(RawMpc, "weights.position[z]", Gain, 400.0, |c| c.weights.position, [2]),
+        knob!(RawMpc, "weights.velocity[x,y]", Gain, 25.0, |c| c.weights.velocity, [0, 1]),
+        knob!(RawMpc, "weights.velocity[z]", Gain, 25.0, |c| c.weights.velocity, [2]),
+        knob!(RawMpc, "weights.attitude[roll,pitch]", Gain, 300.0, |c| c.weights.attitude, [0, 1]),
+        knob!(RawMpc, "weights.attitude[yaw]", Gain, 300.0, |c| c.weights.attitude, [2]),
+        knob!(RawMpc, "weights.rate[p,q]", Gain, 4.0, |c| c.weights.rate, [0, 1]),
+        knob!(RawMpc, "weights.rate[r]", Gain, 4.0, |c| c.weights.rate, [2]),
+        Knob {
+            name: "weights.input",
+            kind: Gain,
+            seed: 1e-4,
+            get: |c| c.weights.input,
+            set: |c, x| c.weights.input = x,
+        },
+        Knob {
+            name: "weights.terminal",
+            kind: Gain,
+            seed: 10.0,
+            get: |c| c.weights.terminal,
+            set: |c, x| c.weights.terminal = x.max(1.0),
+        },
     ]
 }
 

@@ -32,7 +32,7 @@ use nalgebra::{Vector3, Vector4};
 use crate::integrate::OdeState;
 use crate::mixer::Mixer;
 use crate::params::{MotorModel, Vehicle};
-use crate::rotation::{euler_rates_matrix, rotation_matrix};
+use crate::rotation::rotation_and_rates_matrices;
 use crate::state::{StateVector, block, idx};
 use crate::vehicle_faults::VehicleFaults;
 use crate::wind::Wind;
@@ -180,12 +180,12 @@ impl Plant for Quadcopter {
         let v = block(x, idx::VEL);
         let euler = block(x, idx::EULER);
         let omega = block(x, idx::OMEGA);
-        let r = rotation_matrix(&euler);
+        let (r, rates) = rotation_and_rates_matrices(&euler);
 
         let v_rel = v - wind.velocity(t);
         let mut accel = r.column(2) * (thrust / veh.mass_kg) - Vector3::new(0.0, 0.0, veh.gravity)
             + self.drag_force(&v_rel) / veh.mass_kg;
-        let euler_dot = euler_rates_matrix(&euler) * omega;
+        let euler_dot = rates * omega;
 
         let j_omega = veh.inertia.component_mul(&omega);
         let mut net = torque - omega.cross(&j_omega);

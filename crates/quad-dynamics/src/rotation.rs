@@ -41,6 +41,27 @@ pub fn euler_rates_matrix(euler: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::new(1.0, sf * tt, cf * tt, 0.0, cf, -sf, 0.0, sf / ct, cf / ct)
 }
 
+/// [`rotation_matrix`] and [`euler_rates_matrix`] together, the sines and cosines computed once
+/// (the same numbers bit for bit as the two calls).
+pub fn rotation_and_rates_matrices(euler: &Vector3<f64>) -> (Matrix3<f64>, Matrix3<f64>) {
+    let (sf, cf) = euler.x.sin_cos();
+    let (st, ct) = euler.y.sin_cos();
+    let (sp, cp) = euler.z.sin_cos();
+    let r = Matrix3::new(
+        ct * cp,
+        sf * st * cp - cf * sp,
+        cf * st * cp + sf * sp,
+        ct * sp,
+        sf * st * sp + cf * cp,
+        cf * st * sp - sf * cp,
+        -st,
+        sf * ct,
+        cf * ct,
+    );
+    let tt = st / ct;
+    (r, Matrix3::new(1.0, sf * tt, cf * tt, 0.0, cf, -sf, 0.0, sf / ct, cf / ct))
+}
+
 /// ZYX Euler angles of a rotation matrix (the inverse of [`rotation_matrix`] for |theta| < pi/2).
 pub fn euler_from_rotation(r: &Matrix3<f64>) -> Vector3<f64> {
     let theta = (-r[(2, 0)]).clamp(-1.0, 1.0).asin();
@@ -58,6 +79,16 @@ pub fn wrap_angle(a: f64) -> f64 {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn the_pair_is_the_two_matrices_bit_for_bit() {
+        for e in [[0.1, -0.2, 3.0], [-1.2, 0.7, -2.9], [0.0, 0.0, 0.0]] {
+            let e = nalgebra::Vector3::from(e);
+            let (r, m) = super::rotation_and_rates_matrices(&e);
+            assert_eq!(r, super::rotation_matrix(&e));
+            assert_eq!(m, super::euler_rates_matrix(&e));
+        }
+    }
+
     use super::*;
     use approx::assert_relative_eq;
     use nalgebra::Rotation3;

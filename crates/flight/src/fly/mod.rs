@@ -156,16 +156,32 @@ pub fn desired_at(model: &FlatModel, path: &Path, t: f64) -> [f64; 6] {
     [r.position.x, r.position.y, r.position.z, e.x, e.y, r.yaw]
 }
 
-/// A controller that flies a flat reference (the cascade, the geometric controller, the LQR, or any
-/// of them as [`control_pid::AnyController`]).
+/// A controller that flies a flat reference (the cascade, the geometric controller, the LQR, the
+/// MPC, or any of them as [`control_pid::AnyController`]).
 pub trait Tracker:
     Controller<Reference = FlatOutput, Measurement = StateVector, Command = CascadeCommand>
 {
+    /// One tick at time `t` along `path`: the reference at `t` ([`Controller::update`]), or for a
+    /// controller that looks ahead (the MPC) the path over its horizon.
+    fn track(&self, state: &mut Self::State, path: &Path, t: f64, x: &StateVector) -> CascadeCommand {
+        self.update(state, &path.at(t), x)
+    }
 }
 
-impl<C: Controller<Reference = FlatOutput, Measurement = StateVector, Command = CascadeCommand>> Tracker
-    for C
-{
+impl Tracker for control_pid::Cascade {}
+impl Tracker for control_pid::Geometric {}
+impl Tracker for control_pid::Lqr {}
+
+impl Tracker for control_pid::Mpc {
+    fn track(&self, state: &mut Self::State, path: &Path, t: f64, x: &StateVector) -> CascadeCommand {
+        self.update_ahead(state, &|ahead| path.at(t + ahead), x)
+    }
+}
+
+impl Tracker for control_pid::AnyController {
+    fn track(&self, state: &mut Self::State, path: &Path, t: f64, x: &StateVector) -> CascadeCommand {
+        self.update_ahead(state, &|ahead| path.at(t + ahead), x)
+    }
 }
 
 /// Flies `controller` along `path` on `vehicle` from a hover at the path's start, with RK4 at the
@@ -193,7 +209,7 @@ pub fn fly_in(
 ) -> Result<Flight, DynamicsError> {
     fly_loop(vehicle, path, opts, conditions, seed, |x0| {
         let mut state = controller.init(x0);
-        move |t, x| controller.update(&mut state, &path.at(t), x)
+        move |t, x| controller.track(&mut state, path, t, x)
     })
 }
 
@@ -286,7 +302,7 @@ pub fn fly_stepped(
     let mut state = controller.init(&x0);
     let mut clipped_ticks = 0;
     let record = simulate_stepped(plant, &x0, &opts, |t, x| {
-        finish(controller.update(&mut state, &path.at(t), x), &mut clipped_ticks)
+        finish(controller.track(&mut state, path, t, x), &mut clipped_ticks)
     })?;
     let ticks = Ticks { clipped_ticks, failsafe_s: None, estimation: None };
     Ok(assemble(record, vehicle, vehicle, path, &opts, conditions, None, ticks))
