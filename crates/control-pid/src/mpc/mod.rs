@@ -52,6 +52,12 @@
 //! `max_m_s2`. A mass or thrust error is a constant acceleration offset to first order, which this
 //! removes in steady state.
 //!
+//! ## The rotor state
+//!
+//! An estimator need not know the rotor speeds (the project's EKF gives zeros there). With
+//! `rotor_state = "predicted"` (the default) the start state's rotor block is the last plan's at
+//! this tick: the motors driven by the MPC's own commands; `"measured"` reads it from the state.
+//!
 //! ## Safety
 //!
 //! A far reference is brought to `position_error_m` of the vehicle (every node moved by the same
@@ -228,7 +234,6 @@ pub struct Mpc {
     /// Stage state weights (the diagonal of `W_k`, `k < N`).
     weights: StateVector,
     tilt_max: f64,
-    speed_range: (f64, f64),
 }
 
 /// What the MPC did over a flight.
@@ -336,15 +341,13 @@ impl Mpc {
         for i in 0..4 {
             weights[idx::ROTOR + i] = w.rotor_speed;
         }
-        let speed_range = (vehicle.speed_min, vehicle.speed_max);
         Ok(Self {
             dt_s,
-            stepper: Stepper::new(model, h.step_s, h.substeps, speed_range),
+            stepper: Stepper::new(model, h.step_s, h.substeps, (vehicle.speed_min, vehicle.speed_max)),
             flat: FlatModel::of(vehicle),
             mixer: Mixer::new(vehicle),
             weights,
             tilt_max: l.tilt_deg.to_radians(),
-            speed_range,
             raw,
         })
     }
@@ -440,16 +443,9 @@ impl Mpc {
             }
             s.states[0] = *x;
         } else {
-            s.states.clear();
-            s.inputs.clear();
             s.working.clear();
-            let mut xk = *x;
-            s.states.push(xk);
-            for u in &reference.inputs {
-                xk = self.stepper.step(&xk, u, &s.offset);
-                s.states.push(xk);
-                s.inputs.push(*u);
-            }
+            s.states = self.predict(x, &reference.inputs, &s.offset);
+            s.inputs.clone_from(&reference.inputs);
         }
     }
 
@@ -517,13 +513,13 @@ impl Mpc {
         s.states.clear();
         s.inputs.clear();
         s.working.clear();
-        let u = reference.inputs[0].map(|w| if w.is_finite() { w } else { self.speed_range.0 });
+        let u = reference.inputs[0].map(|w| if w.is_finite() { w } else { self.stepper.speed_range.0 });
         s.last = x.iter().all(|v| v.is_finite()).then_some((*x, u));
         self.command(s, &u)
     }
 
     fn command(&self, s: &MpcState, u: &RotorCommand) -> CascadeCommand {
-        let u = u.map(|w| w.clamp(self.speed_range.0, self.speed_range.1));
+        let u = u.map(|w| w.clamp(self.stepper.speed_range.0, self.stepper.speed_range.1));
         let wrench = self.mixer.wrench(&u);
         let plan = s.states.get(1);
         CascadeCommand {
@@ -624,8 +620,8 @@ impl Mpc {
             for p in 0..4 {
                 h[(4 * j + p, 4 * j + p)] += r;
                 g[4 * j + p] = gj[p] + r * (s.inputs[j][p] - reference.inputs[j][p]);
-                lb[4 * j + p] = self.speed_range.0 - s.inputs[j][p];
-                ub[4 * j + p] = self.speed_range.1 - s.inputs[j][p];
+                lb[4 * j + p] = self.stepper.speed_range.0 - s.inputs[j][p];
+                ub[4 * j + p] = self.stepper.speed_range.1 - s.inputs[j][p];
             }
         }
         Condensed { qp: BoxQp { h, g, lb, ub }, a, b, gaps, dx0: free[0] }
@@ -649,7 +645,8 @@ impl Mpc {
         for k in 0..n {
             let du = Vector4::new(sol.z[4 * k], sol.z[4 * k + 1], sol.z[4 * k + 2], sol.z[4 * k + 3]);
             for p in 0..4 {
-                s.inputs[k][p] = (s.inputs[k][p] + du[p]).clamp(self.speed_range.0, self.speed_range.1);
+                s.inputs[k][p] =
+                    (s.inputs[k][p] + du[p]).clamp(self.stepper.speed_range.0, self.stepper.speed_range.1);
             }
             s.states[k] += dx;
             dx = c.a[k] * dx + c.b[k] * du + c.gaps[k];
