@@ -309,6 +309,16 @@ fn fly_options_choose_the_conditions_and_bad_ones_name_the_field() {
     assert_ne!(table(&a), table(&c), "another seed, another flight");
     expect_error(&["fly", "--mass-factor", "3"], &["conditions.mismatch.mass_factor", "[0.5, 2]"]);
     expect_error(&["fly", "--latency-s", "0.2"], &["conditions.mismatch.latency_s", "[0, 0.05]"]);
+    expect_error(
+        &[
+            "fly",
+            "--controller",
+            "configs/controllers/lqr-tuned.toml",
+            "--mpc-model",
+            "configs/vehicles/paper.toml",
+        ],
+        &["--mpc-model", "`lqr` controller, not `mpc`"],
+    );
 }
 
 /// A study small enough for CI: the default study's file with a 14 s star, a tiny PINN, 2 seeds.
@@ -353,12 +363,13 @@ fn robust_runs_a_study_resumes_it_and_writes_its_report() {
     };
     let o = args(&[]);
     assert!(o.status.success(), "{}", stderr(&o));
-    // 4 conditions x (9 baselines + 1 PINN in 2 cascades) x 2 seeds.
-    assert_eq!(std::fs::read_dir(out.join("flights")).unwrap().count(), 4 * 11 * 2);
+    // 4 conditions x (11 baselines, the two MPC files among them, + 1 PINN in 2 cascades) x 2 seeds.
+    assert_eq!(std::fs::read_dir(out.join("flights")).unwrap().count(), 4 * 13 * 2);
     let md = std::fs::read_to_string(out.join("report/robustness.md")).unwrap();
     for needle in [
         "| ideal | pid-tuned |",
         "| indoor-ekf | pid-realistic |",
+        "| indoor-ekf | mpc-realistic |",
         "PINN (Adam) in pid-realistic",
         "mass=1.1",
     ] {

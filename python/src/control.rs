@@ -399,7 +399,8 @@ impl PyController {
     }
 
     /// One tick at time `t`: the rotor speed commands (4 floats, rad/s) for `reference` (a dict
-    /// or 18 floats, see `ExperimentConfig.reference`; None: the config's trajectory at `t`) given
+    /// or 18 floats, see `ExperimentConfig.reference`; None: the config's trajectory from `t` on,
+    /// which an MPC file reads over its horizon) given
     /// the plant `state` (20 floats). The first call after construction or `reset` starts the
     /// controller at `state`, as a flight does.
     #[pyo3(signature = (t, reference, state))]
@@ -414,12 +415,14 @@ impl PyController {
             return Err(PyValueError::new_err(format!("`t` = {t} is not finite")));
         }
         let x = measured_state(state)?;
-        let r = match reference {
-            None => self.path.at(t),
-            Some(r) => flat_from_py(r)?,
-        };
+        let r = reference.map(flat_from_py).transpose()?;
         let s = self.state.get_or_insert_with(|| self.inner.init(&x));
-        let cmd = self.inner.update(s, &r, &x);
+        // Without a reference the config's path is known ahead (the MPC reads its horizon there);
+        // a given reference is only known now.
+        let cmd = match r {
+            None => self.inner.update_ahead(s, &|ahead| self.path.at(t + ahead), &x),
+            Some(r) => self.inner.update(s, &r, &x),
+        };
         self.last = Some(cmd);
         Ok(PyArray1::from_slice(py, &cmd.rotor_speeds))
     }

@@ -45,9 +45,10 @@ def test_thread_count_does_not_change_the_numbers():
 
 
 def test_stepping_a_controller_from_python_is_the_rust_flight():
-    """Controller.update + Sim.step, one tick at a time, fly the same bits as `fly`."""
+    """Controller.update + Sim.step, one tick at a time, fly the same bits as `fly` (the MPC reads
+    the config's path ahead when the reference is None, as the flight passes it)."""
     cfg = q.ExperimentConfig.star()
-    for name in ("pid-tuned", "pidff-tuned", "se3-tuned"):
+    for name in ("pid-tuned", "pidff-tuned", "se3-tuned", "mpc-start"):
         ctl = q.Controller.bundled(name)
         flight = q.fly(ctl, cfg)
         states = flight["trajectory"]["state"]

@@ -27,6 +27,11 @@ pub struct FlyArgs {
     /// flight ticks at the model's rate, in the ideal world with --latency-s at most)
     #[arg(long, conflicts_with_all = ["pinn_weights", "config_conditions", "estimator", "sensors", "turbulence", "mass_factor", "thrust_factor", "motor_slowdown"])]
     model: Option<PathBuf>,
+    /// An MPC controller file is built for this vehicle (TOML: its prediction model, flatness
+    /// reference, mixer and limits) while the plant flies --vehicle: the MPC on an identified or
+    /// otherwise different model of the vehicle
+    #[arg(long, conflicts_with_all = ["model", "pinn_weights"])]
+    mpc_model: Option<PathBuf>,
     /// Controller rate, Hz (default: the config's [sim] tick_hz)
     #[arg(long)]
     tick_hz: Option<f64>,
@@ -127,8 +132,27 @@ pub fn main(args: FlyArgs) -> Result<()> {
         opts.tick_hz = 1.0 / m.step_s();
     }
     opts.validate().with_context(|| format!("experiment config {cfg_name}, [sim] (and --tick-hz)"))?;
-    let controller = control_pid::AnyController::from_toml(&ctl_text, &vehicle, 1.0 / opts.tick_hz)
+    let design = match &args.mpc_model {
+        None => vehicle.clone(),
+        Some(_) => load_vehicle(&args.mpc_model)?,
+    };
+    let controller = control_pid::AnyController::from_toml(&ctl_text, &design, 1.0 / opts.tick_hz)
         .with_context(|| format!("controller file {ctl_name}"))?;
+    if let Some(file) = &args.mpc_model {
+        if controller.kind() != control_pid::ControllerKind::Mpc {
+            bail!(
+                "`--mpc-model {}`: the controller file {ctl_name} is a `{}` controller, not `mpc`",
+                file.display(),
+                controller.kind().as_str()
+            );
+        }
+        eprintln!(
+            "the MPC predicts with the vehicle {:?} of {}; the plant flies {:?}",
+            design.name,
+            file.display(),
+            vehicle.name
+        );
+    }
     let conditions = fly_conditions(&args, &cfg, &opts, &vehicle)
         .with_context(|| format!("the flight's conditions (options and {cfg_name} [conditions])"))?;
     let start = Instant::now();
