@@ -183,19 +183,30 @@ pub fn se3_knobs() -> Vec<Knob<RawGeometric>> {
     ]
 }
 
+/// The state weights of an LQR or MPC file (`weights.position`, `velocity`, `attitude`, `rate`; x
+/// and y moved together, roll and pitch together), in that order.
+macro_rules! state_weight_knobs {
+    ($raw:ty) => {{
+        use KnobKind::Gain;
+        vec![
+            knob!($raw, "weights.position[x,y]", Gain, 400.0, |c| c.weights.position, [0, 1]),
+            knob!($raw, "weights.position[z]", Gain, 400.0, |c| c.weights.position, [2]),
+            knob!($raw, "weights.velocity[x,y]", Gain, 25.0, |c| c.weights.velocity, [0, 1]),
+            knob!($raw, "weights.velocity[z]", Gain, 25.0, |c| c.weights.velocity, [2]),
+            knob!($raw, "weights.attitude[roll,pitch]", Gain, 300.0, |c| c.weights.attitude, [0, 1]),
+            knob!($raw, "weights.attitude[yaw]", Gain, 300.0, |c| c.weights.attitude, [2]),
+            knob!($raw, "weights.rate[p,q]", Gain, 4.0, |c| c.weights.rate, [0, 1]),
+            knob!($raw, "weights.rate[r]", Gain, 4.0, |c| c.weights.rate, [2]),
+        ]
+    }};
+}
+
 /// The weights of the MPC (x and y moved together; roll and pitch together); the horizon and the
 /// limits stay as written.
 pub fn mpc_knobs() -> Vec<Knob<RawMpc>> {
     use KnobKind::Gain;
-    vec![
-        knob!(RawMpc, "weights.position[x,y]", Gain, 400.0, |c| c.weights.position, [0, 1]),
-        knob!(RawMpc, "weights.position[z]", Gain, 400.0, |c| c.weights.position, [2]),
-        knob!(RawMpc, "weights.velocity[x,y]", Gain, 25.0, |c| c.weights.velocity, [0, 1]),
-        knob!(RawMpc, "weights.velocity[z]", Gain, 25.0, |c| c.weights.velocity, [2]),
-        knob!(RawMpc, "weights.attitude[roll,pitch]", Gain, 300.0, |c| c.weights.attitude, [0, 1]),
-        knob!(RawMpc, "weights.attitude[yaw]", Gain, 300.0, |c| c.weights.attitude, [2]),
-        knob!(RawMpc, "weights.rate[p,q]", Gain, 4.0, |c| c.weights.rate, [0, 1]),
-        knob!(RawMpc, "weights.rate[r]", Gain, 4.0, |c| c.weights.rate, [2]),
+    let mut knobs: Vec<Knob<RawMpc>> = state_weight_knobs!(RawMpc);
+    knobs.extend::<[Knob<RawMpc>; 2]>([
         Knob {
             name: "weights.input",
             kind: Gain,
@@ -210,22 +221,16 @@ pub fn mpc_knobs() -> Vec<Knob<RawMpc>> {
             get: |c| c.weights.terminal,
             set: |c, x| c.weights.terminal = x.max(1.0),
         },
-    ]
+    ]);
+    knobs
 }
 
 /// The weights of the LQR of `start` (x and y moved together; roll and pitch together; the
 /// integral weights only when the file has them: a search never turns an LQR into an LQI).
 pub fn lqr_knobs(start: &RawLqr) -> Vec<Knob<RawLqr>> {
     use KnobKind::Gain;
-    let mut knobs = vec![
-        knob!(RawLqr, "weights.position[x,y]", Gain, 400.0, |c| c.weights.position, [0, 1]),
-        knob!(RawLqr, "weights.position[z]", Gain, 400.0, |c| c.weights.position, [2]),
-        knob!(RawLqr, "weights.velocity[x,y]", Gain, 25.0, |c| c.weights.velocity, [0, 1]),
-        knob!(RawLqr, "weights.velocity[z]", Gain, 25.0, |c| c.weights.velocity, [2]),
-        knob!(RawLqr, "weights.attitude[roll,pitch]", Gain, 300.0, |c| c.weights.attitude, [0, 1]),
-        knob!(RawLqr, "weights.attitude[yaw]", Gain, 300.0, |c| c.weights.attitude, [2]),
-        knob!(RawLqr, "weights.rate[p,q]", Gain, 4.0, |c| c.weights.rate, [0, 1]),
-        knob!(RawLqr, "weights.rate[r]", Gain, 4.0, |c| c.weights.rate, [2]),
+    let mut knobs: Vec<Knob<RawLqr>> = state_weight_knobs!(RawLqr);
+    knobs.extend::<[Knob<RawLqr>; 3]>([
         Knob {
             name: "weights.thrust",
             kind: Gain,
@@ -235,7 +240,7 @@ pub fn lqr_knobs(start: &RawLqr) -> Vec<Knob<RawLqr>> {
         },
         knob!(RawLqr, "weights.torque[x,y]", Gain, 100.0, |c| c.weights.torque, [0, 1]),
         knob!(RawLqr, "weights.torque[z]", Gain, 100.0, |c| c.weights.torque, [2]),
-    ];
+    ]);
     if start.weights.integral.is_none() {
         return knobs;
     }

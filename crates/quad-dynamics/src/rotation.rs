@@ -10,9 +10,30 @@ use nalgebra::{Matrix3, Vector3};
 ///
 /// Its first row is `(c_theta c_psi, s_phi s_theta c_psi - c_phi s_psi, c_phi s_theta c_psi + s_phi s_psi)`.
 pub fn rotation_matrix(euler: &Vector3<f64>) -> Matrix3<f64> {
-    let (sf, cf) = euler.x.sin_cos();
-    let (st, ct) = euler.y.sin_cos();
-    let (sp, cp) = euler.z.sin_cos();
+    rotation_of(&SinCos::of(euler))
+}
+
+/// The sines and cosines of the three Euler angles.
+struct SinCos {
+    sf: f64,
+    cf: f64,
+    st: f64,
+    ct: f64,
+    sp: f64,
+    cp: f64,
+}
+
+impl SinCos {
+    fn of(euler: &Vector3<f64>) -> Self {
+        let (sf, cf) = euler.x.sin_cos();
+        let (st, ct) = euler.y.sin_cos();
+        let (sp, cp) = euler.z.sin_cos();
+        Self { sf, cf, st, ct, sp, cp }
+    }
+}
+
+fn rotation_of(c: &SinCos) -> Matrix3<f64> {
+    let SinCos { sf, cf, st, ct, sp, cp } = *c;
     Matrix3::new(
         ct * cp,
         sf * st * cp - cf * sp,
@@ -26,6 +47,12 @@ pub fn rotation_matrix(euler: &Vector3<f64>) -> Matrix3<f64> {
     )
 }
 
+fn rates_of(c: &SinCos) -> Matrix3<f64> {
+    let SinCos { sf, cf, st, ct, .. } = *c;
+    let tt = st / ct;
+    Matrix3::new(1.0, sf * tt, cf * tt, 0.0, cf, -sf, 0.0, sf / ct, cf / ct)
+}
+
 /// The matrix `M(eta)` with `eta_dot = M(eta) omega`, `omega` the body rates (p, q, r) in FLU.
 ///
 /// ```text
@@ -37,29 +64,14 @@ pub fn rotation_matrix(euler: &Vector3<f64>) -> Matrix3<f64> {
 pub fn euler_rates_matrix(euler: &Vector3<f64>) -> Matrix3<f64> {
     let (sf, cf) = euler.x.sin_cos();
     let (st, ct) = euler.y.sin_cos();
-    let tt = st / ct;
-    Matrix3::new(1.0, sf * tt, cf * tt, 0.0, cf, -sf, 0.0, sf / ct, cf / ct)
+    rates_of(&SinCos { sf, cf, st, ct, sp: 0.0, cp: 1.0 })
 }
 
 /// [`rotation_matrix`] and [`euler_rates_matrix`] together, the sines and cosines computed once
 /// (the same numbers bit for bit as the two calls).
 pub fn rotation_and_rates_matrices(euler: &Vector3<f64>) -> (Matrix3<f64>, Matrix3<f64>) {
-    let (sf, cf) = euler.x.sin_cos();
-    let (st, ct) = euler.y.sin_cos();
-    let (sp, cp) = euler.z.sin_cos();
-    let r = Matrix3::new(
-        ct * cp,
-        sf * st * cp - cf * sp,
-        cf * st * cp + sf * sp,
-        ct * sp,
-        sf * st * sp + cf * cp,
-        cf * st * sp - sf * cp,
-        -st,
-        sf * ct,
-        cf * ct,
-    );
-    let tt = st / ct;
-    (r, Matrix3::new(1.0, sf * tt, cf * tt, 0.0, cf, -sf, 0.0, sf / ct, cf / ct))
+    let c = SinCos::of(euler);
+    (rotation_of(&c), rates_of(&c))
 }
 
 /// ZYX Euler angles of a rotation matrix (the inverse of [`rotation_matrix`] for |theta| < pi/2).

@@ -416,9 +416,19 @@ impl Mpc {
     }
 
     /// The warm start: the last solution shifted by one tick, or (first tick, after a fallback)
-    /// the reference inputs simulated from the measured state.
-    fn warm_start(&self, s: &mut MpcState, reference: &Horizon, x: &StateVector) {
+    /// the reference inputs simulated from the start state. Returns the start state: the measured
+    /// one with the rotor block of [`RotorState`] (measured, or the shifted plan's at this tick,
+    /// the reference's at the first).
+    fn warm_start(&self, s: &mut MpcState, reference: &Horizon, x: &StateVector) -> StateVector {
         let n = self.steps();
+        let mut start = *x;
+        let mut take_rotors = |from: &StateVector| {
+            if self.raw.rotor_state == RotorState::Predicted {
+                for i in idx::ROTOR..STATE_DIM {
+                    start[i] = from[i];
+                }
+            }
+        };
         if s.states.len() == n + 1 && s.inputs.len() == n {
             let shift = self.dt_s / self.stepper.step_s;
             let old_states = std::mem::take(&mut s.states);
@@ -441,12 +451,15 @@ impl Mpc {
                     }
                 }
             }
-            s.states[0] = *x;
+            take_rotors(&s.states[0]);
+            s.states[0] = start;
         } else {
+            take_rotors(&reference.states[0]);
             s.working.clear();
-            s.states = self.predict(x, &reference.inputs, &s.offset);
+            s.states = self.predict(&start, &reference.inputs, &s.offset);
             s.inputs.clone_from(&reference.inputs);
         }
+        start
     }
 
     /// Updates the offset estimate from the previous tick's prediction.
@@ -478,9 +491,8 @@ impl Mpc {
         if !x.iter().all(|v| v.is_finite()) {
             return self.fall_back(s, &reference, x);
         }
-        let x = &self.start_state(s, &reference, x);
         self.estimate_offset(s, x);
-        self.warm_start(s, &reference, x);
+        let x = &self.warm_start(s, &reference, x);
         match self.iterate(s, &reference, x) {
             Some(u) => {
                 s.last = Some((*x, u));
@@ -488,23 +500,6 @@ impl Mpc {
             }
             None => self.fall_back(s, &reference, x),
         }
-    }
-
-    /// The measured state with the rotor block of [`RotorState`]: measured, or the last plan's at
-    /// this tick (the reference's at the first).
-    fn start_state(&self, s: &MpcState, reference: &Horizon, x: &StateVector) -> StateVector {
-        let mut out = *x;
-        if self.raw.rotor_state == RotorState::Measured {
-            return out;
-        }
-        let planned = match (s.states.first(), s.states.get(1)) {
-            (Some(a), Some(b)) => a + (b - a) * (self.dt_s / self.stepper.step_s).min(1.0),
-            _ => reference.states[0],
-        };
-        for i in idx::ROTOR..STATE_DIM {
-            out[i] = planned[i];
-        }
-        out
     }
 
     /// The reference's rotor speeds at node 0, and a cold start next tick.
@@ -662,8 +657,8 @@ impl Mpc {
         let mut s = s.clone();
         let reference = self.horizon(ahead, x);
         self.estimate_offset(&mut s, x);
-        self.warm_start(&mut s, &reference, x);
-        self.condense(&s, &reference, x).qp
+        let x = self.warm_start(&mut s, &reference, x);
+        self.condense(&s, &reference, &x).qp
     }
 
     /// The open-loop prediction of `inputs` from `x` on the model (node states, `inputs.len() + 1`).
