@@ -30,6 +30,7 @@ fn rigid(v: &Vehicle) -> OutputError {
             quad_dynamics::MotorModel::FirstOrder { tau_s } => tau_s,
             _ => 0.0,
         },
+        motor_order: 1,
         arm_length_m: v.motor_offset_m * std::f64::consts::SQRT_2,
         rotational: RotationalCoefficients {
             gain: Vector3::zeros(),

@@ -57,6 +57,11 @@ pub struct IdentifyArgs {
     /// Battery voltage of the maximum thrust, V (default: the median of the fitted rows)
     #[arg(long)]
     vbat_v: Option<f64>,
+    /// The logs are a simulator's whose command is the rotor speed, PWM = 65535 w / RAD_S (as
+    /// `quadpinn learned-mpc` writes them): the thrust coefficient and the motor lag (first or
+    /// second order) are identified, every row is airborne, the streams share one clock
+    #[arg(long, value_name = "RAD_S")]
+    rotor_speed_command: Option<f64>,
     /// Write the identification benchmark's protocol scores on the held-out logs as JSON here
     /// ({"models": [{"name", "starts", "horizons": {"1": {...}, "10", "25", "50"}, "sum_1_50",
     /// "per_flight"}]}; docs/identification.md, "The protocol")
@@ -125,14 +130,20 @@ pub fn main(args: IdentifyArgs) -> Result<()> {
         toml::from_str(&guess_text).with_context(|| format!("vehicle file {guess_name}"))?;
     Vehicle::try_from(guess.clone()).with_context(|| format!("vehicle file {guess_name}"))?;
 
-    let sopts = SignalOptions::default();
+    if let Some(w) = args.rotor_speed_command
+        && !(w.is_finite() && w > 0.0)
+    {
+        bail!("`--rotor-speed-command` = {w} is invalid: expected a finite rotor speed > 0 rad/s");
+    }
+    let simulated = args.rotor_speed_command.is_some();
+    let sopts = if simulated { SignalOptions::simulated() } else { SignalOptions::default() };
     let t_read = Instant::now();
     let train = train_paths.iter().map(|p| load(p, &sopts)).collect::<Result<Vec<_>>>()?;
     let test = test_paths.iter().map(|p| load(p, &sopts)).collect::<Result<Vec<_>>>()?;
     let read_s = t_read.elapsed().as_secs_f64();
     let minutes: f64 = train.iter().map(|s| s.len() as f64 * s.dt_s).sum::<f64>() / 60.0;
 
-    let mut fopts = fit_options_for(&guess);
+    let mut fopts = if simulated { sysid::FitOptions::simulated(&guess) } else { fit_options_for(&guess) };
     fopts.form = match args.thrust_form {
         FormArg::Auto => ThrustForm::Auto,
         FormArg::Quadratic => ThrustForm::Quadratic,
@@ -141,8 +152,13 @@ pub fn main(args: IdentifyArgs) -> Result<()> {
     let t_fit = Instant::now();
     let id = identify(&train, &fopts).context("identification")?;
     let fit_s = t_fit.elapsed().as_secs_f64();
-    let fit = to_vehicle(&id, &train, &guess, &VehicleOptions { vbat_v: args.vbat_v, name: None })
-        .context("building the identified vehicle")?;
+    let fit = to_vehicle(
+        &id,
+        &train,
+        &guess,
+        &VehicleOptions { vbat_v: args.vbat_v, name: None, speed_full_rad_s: args.rotor_speed_command },
+    )
+    .context("building the identified vehicle")?;
 
     println!(
         "fitted {} flights ({:.2} min, {} usable rows) with mass {} kg and arm {:.4} m from {guess_name}",

@@ -26,7 +26,9 @@
 //! 4. **Motor time constant**: a 1-D grid search ([`FitOptions::motor_tau_grid_s`]) of the
 //!    leave-one-flight-out RMSE of the roll and pitch angular acceleration (the differential
 //!    thrusts change fastest, so the lag shows there first); the collective-thrust CV RMSE is
-//!    reported too. Everything above is refitted at the chosen value.
+//!    reported too. Everything above is refitted at the chosen value. With
+//!    [`FitOptions::motor_orders`] `[1, 2]` the scan runs for both lag forms (a first-order lag of
+//!    the thrust, a critically damped second-order lag of the command) and keeps the lower.
 
 use nalgebra::Vector3;
 
@@ -70,6 +72,10 @@ pub struct FitOptions {
     pub target: ThrustTarget,
     /// Motor time constants tried, s (default 0, 5, ..., 100 ms; `vec![0.0]` for none).
     pub motor_tau_grid_s: Vec<f64>,
+    /// Motor lag orders tried (default `[1]`): 1, a first-order lag of the thrust; 2, a
+    /// critically damped second-order lag of the command (two first-order lags in cascade, the
+    /// plant's `second_order` motor with damping 1), the thrust its map.
+    pub motor_orders: Vec<usize>,
     /// `kappa = k_Q/k_T` assumed to turn `kappa/Jzz` into `Jzz`, m (default Förster's 0.005964552).
     pub kappa_assumed_m: f64,
 }
@@ -83,6 +89,7 @@ impl Default for FitOptions {
             form: ThrustForm::Auto,
             target: ThrustTarget::Vicon,
             motor_tau_grid_s: (0..=20).map(|i| i as f64 * 0.005).collect(),
+            motor_orders: vec![1],
             kappa_assumed_m: Nominal::forster_2015().kappa_m,
         }
     }
@@ -103,9 +110,11 @@ pub struct Identification {
     pub thrust_rho: f64,
     /// Cross-validated RMSE (N) of the thrust equation for each form tried (at zero motor lag).
     pub form_cv_rmse_n: Vec<(ThrustForm, f64)>,
-    /// Per tried motor time constant (s): CV RMSE of the thrust equation (N) and of the roll/pitch
-    /// angular acceleration (rad/s^2).
+    /// Per tried motor time constant (s) of the chosen motor order: CV RMSE of the thrust
+    /// equation (N) and of the roll/pitch angular acceleration (rad/s^2).
     pub tau_scan: Vec<(f64, f64, f64)>,
+    /// Per motor order tried, the lowest roll/pitch CV RMSE of its scan (rad/s^2).
+    pub order_cv_rmse: Vec<(usize, f64)>,
     /// `d_h`.
     pub drag_params: Vec<Param>,
     /// The nine rotational coefficients (gain, gyroscopic, bias per axis).
@@ -117,10 +126,30 @@ pub struct Identification {
     pub rows: usize,
 }
 
-/// Per motor the lagged regressors `(x, x^2)`.
-fn lagged_x(sig: &Signals, tau: f64, pwm_full: f64) -> Vec<[[f64; 2]; 4]> {
+/// Per motor the lagged regressors `(x, x^2)`: order 1 lags the thrust (the lag is linear, so
+/// the regressors are lagged instead), order 2 lags the command `x` through two first-order lags
+/// in cascade (a critically damped second order) and squares the lagged command.
+fn lagged_x(sig: &Signals, tau: f64, order: usize, pwm_full: f64) -> Vec<[[f64; 2]; 4]> {
     let alpha = if tau > 0.0 { 1.0 - (-sig.dt_s / tau).exp() } else { 1.0 };
     let mut out: Vec<[[f64; 2]; 4]> = Vec::with_capacity(sig.len());
+    if order == 2 {
+        let mut stages = [[0.0; 2]; 4];
+        for k in 0..sig.len() {
+            let row = std::array::from_fn(|i| {
+                let x = sig.pwm[k][i] / pwm_full * sig.vbat_v[k];
+                let s = &mut stages[i];
+                if k == 0 {
+                    *s = [x, x];
+                } else {
+                    s[0] += alpha * (x - s[0]);
+                    s[1] += alpha * (s[0] - s[1]);
+                }
+                [s[1], s[1] * s[1]]
+            });
+            out.push(row);
+        }
+        return out;
+    }
     for k in 0..sig.len() {
         let ss: [[f64; 2]; 4] = std::array::from_fn(|i| {
             let x = sig.pwm[k][i] / pwm_full * sig.vbat_v[k];
@@ -155,10 +184,15 @@ struct Rows {
     group: Vec<usize>,
 }
 
-fn thrust_rows(train: &[Signals], tau: f64, form: ThrustForm, opts: &FitOptions) -> Result<Rows, SysIdError> {
+fn thrust_rows(
+    train: &[Signals],
+    (tau, order): (f64, usize),
+    form: ThrustForm,
+    opts: &FitOptions,
+) -> Result<Rows, SysIdError> {
     let mut r = Rows { x: vec![], y: vec![], group: vec![] };
     for (g, sig) in train.iter().enumerate() {
-        let lx = lagged_x(sig, tau, opts.pwm_full);
+        let lx = lagged_x(sig, tau, order, opts.pwm_full);
         for k in 0..sig.len() {
             if !sig.usable[k] {
                 continue;
@@ -220,10 +254,15 @@ fn thrust_map(form: ThrustForm, theta: &[f64]) -> ThrustMap {
 }
 
 /// Rotational rows for the three axes: per axis `(regressors, target, group)`.
-fn rotational_rows(train: &[Signals], map: &ThrustMap, tau: f64, opts: &FitOptions) -> [Rows; 3] {
+fn rotational_rows(
+    train: &[Signals],
+    map: &ThrustMap,
+    (tau, order): (f64, usize),
+    opts: &FitOptions,
+) -> [Rows; 3] {
     let mut out: [Rows; 3] = std::array::from_fn(|_| Rows { x: vec![], y: vec![], group: vec![] });
     for (g, sig) in train.iter().enumerate() {
-        let lx = lagged_x(sig, tau, opts.pwm_full);
+        let lx = lagged_x(sig, tau, order, opts.pwm_full);
         for k in 0..sig.len() {
             if !sig.usable[k] {
                 continue;
@@ -293,6 +332,9 @@ pub fn identify(train: &[Signals], opts: &FitOptions) -> Result<Identification, 
             "a non-empty list of finite values >= 0",
         );
     }
+    if opts.motor_orders.is_empty() || opts.motor_orders.iter().any(|o| !(1..=2).contains(o)) {
+        return bad("motor_orders", format!("{:?}", opts.motor_orders), "a non-empty list of 1 and 2");
+    }
     let rows_total: usize = train.iter().map(Signals::usable_rows).sum();
     if rows_total < 50 {
         return Err(SysIdError::TooFewRows {
@@ -309,27 +351,35 @@ pub fn identify(train: &[Signals], opts: &FitOptions) -> Result<Identification, 
     };
     let mut form_cv = vec![];
     for &f in &forms {
-        let rows = thrust_rows(train, 0.0, f, opts)?;
+        let rows = thrust_rows(train, (0.0, 1), f, opts)?;
         form_cv.push((f, cv_rmse("thrust map", thrust_columns(f), &rows)?));
     }
     let form = form_cv.iter().min_by(|a, b| a.1.total_cmp(&b.1)).map(|x| x.0).expect("one form");
 
-    // Motor lag scan.
-    let mut tau_scan = vec![];
-    for &tau in &opts.motor_tau_grid_s {
-        let rows = thrust_rows(train, tau, form, opts)?;
-        let cv_t = cv_rmse("thrust map", thrust_columns(form), &rows)?;
-        let fit = solve("thrust map", thrust_columns(form), &rows.x, &rows.y, None)?;
-        let map = thrust_map(form, &fit.theta);
-        let rot = rotational_rows(train, &map, tau, opts);
-        let a = cv_rmse("roll rotation", &ROT_COLS[0], &rot[0])?;
-        let b = cv_rmse("pitch rotation", &ROT_COLS[1], &rot[1])?;
-        tau_scan.push((tau, cv_t, (a * a + b * b).sqrt()));
+    // Motor lag scan: every order, every time constant.
+    let mut scans = vec![];
+    for &order in &opts.motor_orders {
+        let mut scan = vec![];
+        for &tau in &opts.motor_tau_grid_s {
+            let rows = thrust_rows(train, (tau, order), form, opts)?;
+            let cv_t = cv_rmse("thrust map", thrust_columns(form), &rows)?;
+            let fit = solve("thrust map", thrust_columns(form), &rows.x, &rows.y, None)?;
+            let map = thrust_map(form, &fit.theta);
+            let rot = rotational_rows(train, &map, (tau, order), opts);
+            let a = cv_rmse("roll rotation", &ROT_COLS[0], &rot[0])?;
+            let b = cv_rmse("pitch rotation", &ROT_COLS[1], &rot[1])?;
+            scan.push((tau, cv_t, (a * a + b * b).sqrt()));
+        }
+        let best = scan.iter().map(|x| x.2).fold(f64::INFINITY, f64::min);
+        scans.push((order, best, scan));
     }
+    let (order, _, tau_scan) = scans.iter().min_by(|a, b| a.1.total_cmp(&b.1)).cloned().expect("one order");
+    let order_cv_rmse = scans.iter().map(|(o, best, _)| (*o, *best)).collect();
     let tau = tau_scan.iter().min_by(|a, b| a.2.total_cmp(&b.2)).map(|x| x.0).expect("one tau");
+    let lag = (tau, order);
 
     // Final fits at the chosen lag.
-    let rows = thrust_rows(train, tau, form, opts)?;
+    let rows = thrust_rows(train, lag, form, opts)?;
     let tfit = solve("thrust map", thrust_columns(form), &rows.x, &rows.y, None)?;
     let thrust_params = match form {
         ThrustForm::Quadratic => params(&tfit, &["k_T", "d_z"], &["N/V^2", "kg/s"]),
@@ -357,7 +407,7 @@ pub fn identify(train: &[Signals], opts: &FitOptions) -> Result<Identification, 
     let drag_params = params(&dfit, &["d_h"], &["kg/s"]);
 
     // Rotation.
-    let rot = rotational_rows(train, &map, tau, opts);
+    let rot = rotational_rows(train, &map, lag, opts);
     let mut rotational_params = vec![];
     let mut coef = [[0.0; 3]; 3];
     let units: [[&'static str; 3]; 3] =
@@ -399,6 +449,7 @@ pub fn identify(train: &[Signals], opts: &FitOptions) -> Result<Identification, 
         drag_h_kg_s: dfit.theta[0],
         drag_z_kg_s: drag_z,
         motor_tau_s: tau,
+        motor_order: order,
         arm_length_m: opts.arm_length_m,
         rotational,
         pwm_full: opts.pwm_full,
@@ -411,6 +462,7 @@ pub fn identify(train: &[Signals], opts: &FitOptions) -> Result<Identification, 
         thrust_rho: tfit.rho,
         form_cv_rmse_n: form_cv,
         tau_scan,
+        order_cv_rmse,
         drag_params,
         rotational_params,
         derived: derived_p,

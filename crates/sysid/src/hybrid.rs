@@ -237,6 +237,9 @@ impl AccelModel for Hybrid {
     fn motor_time_constant_s(&self) -> f64 {
         self.base.motor_time_constant_s()
     }
+    fn motor_order(&self) -> usize {
+        self.base.motor_order()
+    }
     fn accel_from_thrusts(&self, state: &State, thrusts_n: &[f64; 4]) -> Accel {
         let a = self.base.accel_from_thrusts(state, thrusts_n);
         let r = self.residual(state, thrusts_n);
@@ -345,6 +348,21 @@ pub(crate) fn check_training(
     errs
 }
 
+impl HybridConfig {
+    /// Checks every option for training on the flights named `flights`, before any work.
+    ///
+    /// # Errors
+    /// As [`train_hybrid`]'s option errors.
+    pub fn check(&self, flights: &[&str]) -> Result<(), SysIdError> {
+        let mut errs = check_config(self, flights);
+        match errs.len() {
+            0 => Ok(()),
+            1 => Err(errs.pop().expect("one")),
+            _ => Err(SysIdError::InvalidOptions(errs)),
+        }
+    }
+}
+
 /// Checks every option and returns the errors found (all of them).
 fn check_config(cfg: &HybridConfig, names: &[&str]) -> Vec<SysIdError> {
     let mut errs =
@@ -369,12 +387,7 @@ pub fn train_hybrid(
     cfg: &HybridConfig,
 ) -> Result<(Hybrid, HybridReport), SysIdError> {
     let names: Vec<&str> = train.iter().map(|s| s.name.as_str()).collect();
-    let mut errs = check_config(cfg, &names);
-    match errs.len() {
-        0 => {}
-        1 => return Err(errs.pop().expect("one")),
-        _ => return Err(SysIdError::InvalidOptions(errs)),
-    }
+    cfg.check(&names)?;
     let net = Dense::new(DenseConfig {
         inputs: INPUTS,
         hidden: cfg.hidden.clone(),

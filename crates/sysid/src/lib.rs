@@ -93,6 +93,7 @@
 // The signals are parallel per-row vectors indexed together; index loops read clearer here.
 #![allow(clippy::needless_range_loop)]
 
+pub mod accel_plant;
 pub mod error;
 pub mod eval;
 pub mod fit;
@@ -106,6 +107,7 @@ pub mod protocol;
 pub mod signals;
 pub mod vehicle;
 
+pub use accel_plant::{AccelPlant, CommandMap};
 pub use error::SysIdError;
 pub use eval::{AttitudeMode, Metrics, TEST_FLIGHTS, TRAIN_FLIGHTS, evaluate, table};
 pub use fit::{FitOptions, Identification, ThrustForm, ThrustTarget, identify};

@@ -47,9 +47,14 @@ pub trait AccelModel {
     fn name(&self) -> &str;
     /// Steady-state thrust of each rotor, N, for the PWM commands (0..65535) and voltage (V).
     fn rotor_thrusts_n(&self, pwm: &[f64; 4], vbat_v: f64) -> [f64; 4];
-    /// First-order motor (thrust) time constant, s (0: none).
+    /// Motor time constant, s (0: none).
     fn motor_time_constant_s(&self) -> f64 {
         0.0
+    }
+    /// The motor lag's order: 1 (the default), a first-order lag of the thrust; 2, a critically
+    /// damped second-order lag of the command, the thrust its map ([`filtered_thrusts`]).
+    fn motor_order(&self) -> usize {
+        1
     }
     /// The accelerations for the given (possibly lagged) rotor thrusts.
     fn accel_from_thrusts(&self, state: &State, thrusts_n: &[f64; 4]) -> Accel;
@@ -65,9 +70,11 @@ pub trait AccelModel {
     }
 }
 
-/// Runs the model's motor lag over a command sequence sampled every `dt_s`: `T[0]` = steady
-/// state, `T[k] = T[k-1] + alpha (T_ss[k] - T[k-1])`, `alpha = 1 - exp(-dt / tau)` (exact for a
-/// command held over the step; `alpha = 1` without lag).
+/// Runs the model's motor lag over a command sequence sampled every `dt_s`, with
+/// `alpha = 1 - exp(-dt / tau)` (exact for a command held over the step; `alpha = 1` without
+/// lag). Order 1: `T[0]` = steady state, `T[k] = T[k-1] + alpha (T_ss[k] - T[k-1])`. Order 2: the
+/// command through two such lags in cascade, `s1 += alpha (u - s1)`, `s2 += alpha (s1 - s2)`
+/// (both starting at the first command), and `T[k]` the steady-state thrust of `s2`.
 pub fn filtered_thrusts(
     model: &dyn AccelModel,
     pwm: &[[f64; 4]],
@@ -76,6 +83,18 @@ pub fn filtered_thrusts(
 ) -> Vec<[f64; 4]> {
     let alpha = lag_alpha(model.motor_time_constant_s(), dt_s);
     let mut out: Vec<[f64; 4]> = Vec::with_capacity(pwm.len());
+    if model.motor_order() == 2 {
+        let (mut s1, mut s2) =
+            (pwm.first().copied().unwrap_or_default(), pwm.first().copied().unwrap_or_default());
+        for (u, v) in pwm.iter().zip(vbat_v) {
+            for i in 0..4 {
+                s1[i] += alpha * (u[i] - s1[i]);
+                s2[i] += alpha * (s1[i] - s2[i]);
+            }
+            out.push(model.rotor_thrusts_n(&s2, *v));
+        }
+        return out;
+    }
     for (k, (u, v)) in pwm.iter().zip(vbat_v).enumerate() {
         let ss = model.rotor_thrusts_n(u, *v);
         if k == 0 {
@@ -255,6 +274,8 @@ pub struct Identified {
     pub drag_z_kg_s: f64,
     /// Motor time constant, s.
     pub motor_tau_s: f64,
+    /// Motor lag order (1 or 2, see [`AccelModel::motor_order`]).
+    pub motor_order: usize,
     /// Arm length (given), m.
     pub arm_length_m: f64,
     /// Rotational model.
@@ -272,6 +293,9 @@ impl AccelModel for Identified {
     }
     fn motor_time_constant_s(&self) -> f64 {
         self.motor_tau_s
+    }
+    fn motor_order(&self) -> usize {
+        self.motor_order
     }
     fn accel_from_thrusts(&self, state: &State, thrusts_n: &[f64; 4]) -> Accel {
         let total: f64 = thrusts_n.iter().sum();

@@ -293,6 +293,9 @@ impl AccelModel for MultiStep {
     fn motor_time_constant_s(&self) -> f64 {
         self.base.motor_time_constant_s()
     }
+    fn motor_order(&self) -> usize {
+        self.base.motor_order()
+    }
     /// Without the thrust history, the given thrusts held over the whole history.
     fn accel_from_thrusts(&self, state: &State, thrusts_n: &[f64; 4]) -> Accel {
         self.accel_at(state, std::slice::from_ref(thrusts_n), 0)

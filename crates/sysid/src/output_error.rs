@@ -107,6 +107,9 @@ impl AccelModel for OutputError {
     fn motor_time_constant_s(&self) -> f64 {
         self.base.motor_time_constant_s()
     }
+    fn motor_order(&self) -> usize {
+        self.base.motor_order()
+    }
     /// Without the thrust history the delay cannot be applied: the undelayed accelerations.
     fn accel_from_thrusts(&self, state: &State, thrusts_n: &[f64; 4]) -> Accel {
         self.accel_with_inputs(state, thrusts_n, &inputs(thrusts_n, self.base.arm_length_m))

@@ -128,6 +128,13 @@ impl FlightModel {
         if !(step_s.is_finite() && (1e-4..=1.0).contains(&step_s)) {
             return Err(bad("step_s", step_s, "a step in [1e-4, 1] s"));
         }
+        if rotation.model().motor_order() != 1 {
+            return Err(bad(
+                "motor_order",
+                rotation.model().motor_order(),
+                "1: the model file (version 1) and its stepping hold a first-order lag of the thrust",
+            ));
+        }
         let name = rotation.model().name().to_string();
         let model =
             FlightModel { name, provenance: provenance.to_string(), step_s, raw_vehicle, vehicle, rotation };
@@ -254,6 +261,9 @@ impl AccelModel for FlightModel {
     }
     fn motor_time_constant_s(&self) -> f64 {
         self.rotation.model().motor_time_constant_s()
+    }
+    fn motor_order(&self) -> usize {
+        self.rotation.model().motor_order()
     }
     fn accel_from_thrusts(&self, state: &State, thrusts_n: &[f64; 4]) -> Accel {
         self.rotation.model().accel_from_thrusts(state, thrusts_n)
@@ -467,6 +477,7 @@ impl ModelFileV1 {
             drag_h_kg_s: tr.drag_h_kg_s,
             drag_z_kg_s: tr.drag_z_kg_s,
             motor_tau_s: tr.motor_tau_s,
+            motor_order: 1,
             arm_length_m: tr.arm_length_m,
             rotational: RotationalCoefficients {
                 gain: Vector3::from(tr.one_step_gain),

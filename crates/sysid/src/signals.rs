@@ -53,6 +53,13 @@ pub enum LagOption {
         /// Lag of the PWM and voltage, s.
         motor_s: f64,
     },
+    /// One clock, and each logged command held from its row to the next (a simulator's
+    /// zero-order hold): the gyro is not shifted, and the PWM of a grid row is the command held
+    /// over the grid step that ends there, as the models' lag filters take it
+    /// ([`crate::filtered_thrusts`]). With commands logged every `p` (the log's median sample
+    /// period) and a grid step `dt`, that is the mean of the commands of the step, which the
+    /// linear interpolation gives at `-(dt + p) / 2`: the PWM's lag.
+    HeldCommands,
 }
 
 /// Options of [`Signals::from_log`].
@@ -90,6 +97,25 @@ impl Default for SignalOptions {
             saturation_fraction: 0.98,
             angular_diff_half_width: 2,
             imu_bias_from_rest: true,
+        }
+    }
+}
+
+impl SignalOptions {
+    /// The options of a simulator's logs (as `quadpinn learned-mpc` writes them): the defaults
+    /// except three. The logs start in the air (no take-off to measure the ground from), so every
+    /// row is airborne; the streams share one clock with the commands held between rows
+    /// ([`LagOption::HeldCommands`]), so there is no lag to estimate (on the real logs the
+    /// estimated PWM lead absorbs the motor response, which a model a controller integrates must
+    /// hold as its motor lag instead); and the logged rates are exact, so the angular
+    /// acceleration is the narrowest central difference (`h = 1`: a wider window averages the
+    /// target but not the regressors, and biases the inertia up where the commands move fast).
+    pub fn simulated() -> Self {
+        SignalOptions {
+            min_height_m: -1e3,
+            lag: LagOption::HeldCommands,
+            angular_diff_half_width: 1,
+            ..SignalOptions::default()
         }
     }
 }
@@ -272,6 +298,7 @@ impl Signals {
             .collect();
         let ((imu_lag_s, imu_lag_correlation), (motor_lag_s, motor_lag_correlation)) = match opts.lag {
             LagOption::Fixed { imu_s, motor_s } => ((imu_s, f64::NAN), (motor_s, f64::NAN)),
+            LagOption::HeldCommands => ((0.0, f64::NAN), (-0.5 * (dt + log.median_dt_s()), f64::NAN)),
             LagOption::Estimate { min_s, max_s, step_s } => {
                 check(step_s > 0.0 && max_s >= min_s, "lag.step_s", step_s, "> 0 with max_s >= min_s")?;
                 let trust =

@@ -26,7 +26,7 @@
 //! recorded beside), the motor time constant (not separable from the command-to-Vicon delay), the
 //! rotor inertia and the speed floor.
 
-use quad_dynamics::params::{DragModelKind, Layout, RawAero, RawDrag, RawVehicle};
+use quad_dynamics::params::{DragModelKind, Layout, MotorModelKind, RawAero, RawDrag, RawMotor, RawVehicle};
 
 use crate::error::SysIdError;
 use crate::fit::{FitOptions, Identification};
@@ -41,6 +41,11 @@ pub struct VehicleOptions {
     pub vbat_v: Option<f64>,
     /// Name written into the vehicle file (default: the guess's name with `-identified`).
     pub name: Option<String>,
+    /// The rotor speed of the full-scale command, rad/s, when the logged command is a rotor
+    /// speed (a simulator's logs, `PWM = pwm_full w / speed_full`; a real ESC's PWM is not).
+    /// Then the rotor speed is known: `b` is identified at hover, the speed limit is this speed,
+    /// and the motor is the identified lag (see the module docs).
+    pub speed_full_rad_s: Option<f64>,
 }
 
 /// Where a field of the written vehicle came from.
@@ -99,6 +104,19 @@ pub fn arm_length_m(guess: &RawVehicle) -> f64 {
 /// [`FitOptions`] for a guessed vehicle: its mass and arm length, every other option default.
 pub fn fit_options_for(guess: &RawVehicle) -> FitOptions {
     FitOptions { mass_kg: guess.mass_kg, arm_length_m: arm_length_m(guess), ..FitOptions::default() }
+}
+
+impl FitOptions {
+    /// [`fit_options_for`] a simulator's logs (with [`crate::SignalOptions::simulated`]): one
+    /// clock, so the motor lag is the motors' own and is worth resolving, 0 to 100 ms by 1 ms, of
+    /// the first and the second order.
+    pub fn simulated(guess: &RawVehicle) -> FitOptions {
+        FitOptions {
+            motor_tau_grid_s: (0..=100).map(|i| i as f64 * 1e-3).collect(),
+            motor_orders: vec![1, 2],
+            ..fit_options_for(guess)
+        }
+    }
 }
 
 fn median(mut v: Vec<f64>) -> Option<f64> {
@@ -170,7 +188,26 @@ pub fn to_vehicle(
         );
     }
     let thrust_to_weight = 4.0 * thrust_max / (guess.mass_kg * g);
-    let speed_max = (thrust_max / b).sqrt();
+    // With the command a known rotor speed: the speed of the hover command (by bisection on the
+    // monotone map) gives b.
+    let known = match opts.speed_full_rad_s {
+        None => None,
+        Some(w) if w.is_finite() && w > guess.rotors.speed_min_rad_s => {
+            let thrust = |pwm: f64| model.rotor_thrusts_n(&[pwm; 4], vbat)[0];
+            let (mut lo, mut hi) = (0.0, model.pwm_full);
+            for _ in 0..200 {
+                let mid = 0.5 * (lo + hi);
+                if thrust(mid) < hover_n { lo = mid } else { hi = mid }
+            }
+            let w_hover = w * 0.5 * (lo + hi) / model.pwm_full;
+            Some((w, hover_n / (w_hover * w_hover)))
+        }
+        Some(w) => {
+            return bad("speed_full_rad_s", w.to_string(), "a finite speed above the guess's speed floor");
+        }
+    };
+    let b = known.map_or(b, |(_, b)| b);
+    let speed_max = known.map_or((thrust_max / b).sqrt(), |(w, _)| w);
     if speed_max <= guess.rotors.speed_min_rad_s {
         return bad(
             "rotors.speed_min_rad_s",
@@ -188,6 +225,15 @@ pub fn to_vehicle(
     let mut v = guess.clone();
     v.name = opts.name.clone().unwrap_or_else(|| format!("{}-identified", guess.name));
     v.rotors.speed_max_rad_s = speed_max;
+    v.rotors.thrust_coeff = b;
+    if known.is_some() {
+        let tau = model.motor_tau_s;
+        v.motor = match (tau > 0.0, model.motor_order) {
+            (false, _) => RawMotor { model: MotorModelKind::None, time_constant_s: 0.0, damping: 1.0 },
+            (true, 2) => RawMotor { model: MotorModelKind::SecondOrder, time_constant_s: tau, damping: 1.0 },
+            (true, _) => RawMotor { model: MotorModelKind::FirstOrder, time_constant_s: tau, damping: 1.0 },
+        };
+    }
     v.drag = RawDrag { model: DragModelKind::None, coeff_n_per_m2_s2: [0.0; 3] };
     v.aero = RawAero { rotor_drag_coeff: k_h, induced_drag_coeff: k_z };
 
@@ -226,11 +272,21 @@ pub fn to_vehicle(
                 fitted_rot(&["Jxx", "Jyy"])
             ),
         },
-        FieldSource {
-            field: "rotors.thrust_coeff",
-            source: Guess,
-            note: "rotor speed is not logged: only b w^2 (thrust) is identified, so b sets the speed scale"
-                .into(),
+        match known {
+            None => FieldSource {
+                field: "rotors.thrust_coeff",
+                source: Guess,
+                note:
+                    "rotor speed is not logged: only b w^2 (thrust) is identified, so b sets the speed scale"
+                        .into(),
+            },
+            Some((w, _)) => FieldSource {
+                field: "rotors.thrust_coeff",
+                source: Identified,
+                note: format!(
+                    "(m g / 4) / w_hover^2 at the identified hover command (the logged command is the rotor speed, full scale {w} rad/s)"
+                ),
+            },
         },
         FieldSource {
             field: "rotors.drag_torque_coeff",
@@ -243,9 +299,14 @@ pub fn to_vehicle(
         FieldSource {
             field: "rotors.speed_max_rad_s",
             source: Identified,
-            note: format!(
-                "sqrt(T_max / b), T_max = {thrust_max:.5} N per rotor at full PWM and {vbat:.3} V ({thrust_desc}); thrust / weight {thrust_to_weight:.3}"
-            ),
+            note: match known {
+                None => format!(
+                    "sqrt(T_max / b), T_max = {thrust_max:.5} N per rotor at full PWM and {vbat:.3} V ({thrust_desc}); thrust / weight {thrust_to_weight:.3}"
+                ),
+                Some(_) => format!(
+                    "the full-scale command's speed; T_max = {thrust_max:.5} N per rotor there at {vbat:.3} V ({thrust_desc}); thrust / weight {thrust_to_weight:.3}"
+                ),
+            },
         },
         FieldSource {
             field: "rotors.speed_min_rad_s",
@@ -257,13 +318,24 @@ pub fn to_vehicle(
             source: Guess,
             note: "not observable in these signals".into(),
         },
-        FieldSource {
-            field: "motor",
-            source: Guess,
-            note: format!(
-                "a motor lag is not separable from the command-to-Vicon delay (scan minimum at {:.0} ms, flat to 30 ms)",
-                model.motor_tau_s * 1e3
-            ),
+        match known {
+            None => FieldSource {
+                field: "motor",
+                source: Guess,
+                note: format!(
+                    "a motor lag is not separable from the command-to-Vicon delay (the scan's minimum at {:.0} ms)",
+                    model.motor_tau_s * 1e3
+                ),
+            },
+            Some(_) => FieldSource {
+                field: "motor",
+                source: Identified,
+                note: format!(
+                    "the identified lag, order {} with {:.0} ms (one clock: no command-to-Vicon delay to confuse it with)",
+                    model.motor_order,
+                    model.motor_tau_s * 1e3
+                ),
+            },
         },
         FieldSource {
             field: "drag",

@@ -22,6 +22,7 @@ fn physics() -> Identified {
         drag_h_kg_s: 0.01,
         drag_z_kg_s: 0.0,
         motor_tau_s: 0.0,
+        motor_order: 1,
         arm_length_m: 0.046,
         rotational: RotationalCoefficients {
             gain: Vector3::new(5e3, 5e3, 100.0),

@@ -37,6 +37,7 @@ fn truth() -> Identified {
         drag_h_kg_s: D_H,
         drag_z_kg_s: D_Z,
         motor_tau_s: 0.0,
+        motor_order: 1,
         arm_length_m: ARM,
         rotational: RotationalCoefficients {
             gain: Vector3::new(1.0 / J[0], 1.0 / J[1], KAPPA / J[2]),
@@ -213,4 +214,49 @@ fn errors_name_the_problem() {
     }
     let e = identify(&s, &opts()).unwrap_err().to_string();
     assert!(e.contains("singular") && e.contains("roll"), "{e}");
+}
+
+#[test]
+fn the_motor_lags_order_and_time_constant_are_recovered() {
+    // Flights with smoothly varying commands through a critically damped second-order lag of the
+    // command (the plant's `second_order` motor with damping 1), tau = 30 ms.
+    let truth = Identified { motor_tau_s: 0.03, motor_order: 2, ..truth() };
+    let mut rng = Rng(5);
+    let flights: Vec<Signals> = (0..3)
+        .map(|f| {
+            let n = 3000;
+            let mut s = Signals::synthetic_empty(&format!("lag{f}"), 0.01, n);
+            let mut walk = [0.0f64; 4];
+            for k in 0..n {
+                for w in &mut walk {
+                    *w = 0.9 * *w + 1500.0 * rng.normal();
+                }
+                s.pwm[k] = std::array::from_fn(|i| 45_000.0 + walk[i]);
+                s.vbat_v[k] = 3.7;
+                s.attitude[k] =
+                    UnitQuaternion::from_euler_angles(0.1 * rng.normal(), 0.1 * rng.normal(), 0.0);
+                s.body_rate_rad_s[k] = Vector3::new(rng.normal(), rng.normal(), rng.normal());
+                s.velocity_m_s[k] = Vector3::new(rng.normal(), rng.normal(), 0.5 * rng.normal());
+            }
+            let thrusts = sysid::filtered_thrusts(&truth, &s.pwm, &s.vbat_v, s.dt_s);
+            for (k, t) in thrusts.iter().enumerate() {
+                let a = truth.accel_from_thrusts(&s.state(k), t);
+                s.accel_world_m_s2[k] =
+                    a.linear_world_m_s2 + Vector3::new(rng.normal(), rng.normal(), rng.normal()) * 0.05;
+                s.ang_accel_rad_s2[k] =
+                    a.angular_body_rad_s2 + Vector3::new(rng.normal(), rng.normal(), rng.normal());
+            }
+            s
+        })
+        .collect();
+    let grid = (0..=12).map(|i| i as f64 * 0.005).collect();
+    let both = FitOptions { motor_tau_grid_s: grid, motor_orders: vec![1, 2], ..opts() };
+    let id = identify(&flights, &both).unwrap();
+    assert_eq!(id.model.motor_order, 2, "{:?}", id.order_cv_rmse);
+    assert!((id.model.motor_tau_s - 0.03).abs() < 1e-9, "tau {}", id.model.motor_tau_s);
+    let (first, second) = (id.order_cv_rmse[0], id.order_cv_rmse[1]);
+    assert!(first.0 == 1 && second.0 == 2 && second.1 < 0.5 * first.1, "{:?}", id.order_cv_rmse);
+    // The default tries the first order only, as before.
+    let one = identify(&flights, &FitOptions { motor_orders: vec![1], ..both }).unwrap();
+    assert_eq!(one.model.motor_order, 1);
 }

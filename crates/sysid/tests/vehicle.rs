@@ -93,7 +93,7 @@ fn a_guess_of_another_mass_or_a_vehicle_that_cannot_hover_is_refused() {
     let err = to_vehicle(&id, std::slice::from_ref(&sig), &heavier, &VehicleOptions::default()).unwrap_err();
     assert!(matches!(err, SysIdError::InvalidOption { field: "mass_kg", .. }), "{err}");
     // At 1.5 V the identified rotors give less than the hover thrust.
-    let low = VehicleOptions { vbat_v: Some(1.5), name: None };
+    let low = VehicleOptions { vbat_v: Some(1.5), ..VehicleOptions::default() };
     let err = to_vehicle(&id, std::slice::from_ref(&sig), &guess, &low).unwrap_err().to_string();
     assert!(err.contains("thrust map") && err.contains("hover"), "{err}");
     // The paper's vehicle has another arm.
@@ -102,4 +102,30 @@ fn a_guess_of_another_mass_or_a_vehicle_that_cannot_hover_is_refused() {
     paper.mass_kg = guess.mass_kg;
     let err = to_vehicle(&id, std::slice::from_ref(&sig), &paper, &VehicleOptions::default()).unwrap_err();
     assert!(matches!(err, SysIdError::InvalidOption { field: "rotors.motor_offset_m", .. }), "{err}");
+}
+
+#[test]
+fn with_a_rotor_speed_command_the_thrust_coefficient_and_motor_are_identified() {
+    // The logged command is the rotor speed, PWM = 65535 w / w_full: the hover command's speed
+    // carries the weight, the limit is w_full, and the motor is the identified lag.
+    let guess = guess();
+    let (mut id, sig) = fitted(&guess);
+    id.model.motor_tau_s = 0.03;
+    id.model.motor_order = 2;
+    let w_full = 2500.0;
+    let opts =
+        VehicleOptions { vbat_v: Some(3.7), speed_full_rad_s: Some(w_full), ..VehicleOptions::default() };
+    let fit = to_vehicle(&id, std::slice::from_ref(&sig), &guess, &opts).unwrap();
+    let vehicle = Vehicle::try_from(fit.vehicle.clone()).unwrap();
+    assert_eq!(vehicle.speed_max, w_full);
+    let w_h = vehicle.hover_speed();
+    let x = w_h / w_full * 3.7;
+    let thrust = A + B * x + C * x * x;
+    assert!((thrust - guess.mass_kg * guess.gravity_m_s2 / 4.0).abs() < 1e-9, "{thrust}");
+    assert_eq!(vehicle.motor, quad_dynamics::MotorModel::SecondOrder { tau_s: 0.03, zeta: 1.0 });
+    let source = fit.sources.iter().find(|s| s.field == "rotors.thrust_coeff").unwrap();
+    assert_eq!(source.source, sysid::vehicle::Source::Identified);
+    let bad = VehicleOptions { speed_full_rad_s: Some(f64::NAN), ..opts };
+    let err = to_vehicle(&id, std::slice::from_ref(&sig), &guess, &bad).unwrap_err();
+    assert!(matches!(err, SysIdError::InvalidOption { field: "speed_full_rad_s", .. }), "{err}");
 }

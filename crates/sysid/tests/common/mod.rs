@@ -15,6 +15,7 @@ pub fn model() -> Identified {
         drag_h_kg_s: 0.011,
         drag_z_kg_s: 0.004,
         motor_tau_s: 0.03,
+        motor_order: 1,
         arm_length_m: 0.046,
         rotational: RotationalCoefficients {
             gain: Vector3::new(900.0, 850.0, 300.0),
