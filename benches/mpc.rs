@@ -7,6 +7,9 @@
 //! p99 and largest time and the active-set iterations per tick for N = 10, 20 and 40, then a
 //! criterion measurement of one tick at a mid-star state.
 //!
+//! Then the tick's cost on each model of the loop from logs to better flight (the nominal, the
+//! identified vehicle file, the identified physics and the learned hybrid; `model_ticks`).
+//!
 //! Run: `cargo bench --bench mpc` (pin it to one core with `taskset -c 0` for the issue's
 //! figure; the default build uses one thread: the MPC does not use rayon).
 
@@ -172,9 +175,64 @@ fn qp_solvers(mpc: &Mpc, s: &control_pid::MpcState, path: &Path, t: f64, x: &Sta
     println!();
 }
 
+/// The tick's cost on each model of the loop from logs to better flight (configs/learned-mpc.toml:
+/// its training logs flown and its models fitted into a scratch directory): mpc-start flies the
+/// star on the true vehicle with the true state, and its ticks are replayed and timed as above.
+fn model_ticks(_: &mut Criterion) {
+    use experiments::learned::{
+        LEARNED_MPC_TOML, LearnedConfig, LearnedOptions, LearnedStudy, logs_and_models,
+    };
+    let raw: quad_dynamics::params::RawVehicle =
+        toml::from_str(quad_dynamics::params::PAPER_VEHICLE_TOML).unwrap();
+    let study =
+        LearnedStudy::new(LearnedConfig::from_toml(LEARNED_MPC_TOML).unwrap(), &raw, &|_| None).unwrap();
+    let out = std::env::temp_dir().join(format!("quadpinn-bench-mpc-models-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let models =
+        logs_and_models(&study, &LearnedOptions { jobs: 1, resume: false, out: out.clone() }, &|_| {})
+            .expect("the loop's logs and models");
+    let cfg = ExperimentConfig::star();
+    let path = Path::new(&cfg.trajectory).unwrap();
+    let opts = cfg.sim.options();
+    let truth = &study.conditions()[0].conditions;
+    println!("mpc-start on the true vehicle of configs/learned-mpc.toml (star, the true state), per model:");
+    println!("| model | ticks | median ms | p90 ms | p99 ms | max ms | star flown in s | real-time factor |");
+    println!("| --- | --- | --- | --- | --- | --- | --- | --- |");
+    for (id, c) in study.build_controllers(&models).unwrap() {
+        let control_pid::AnyController::Mpc(mpc) = c else { continue };
+        if !matches!(&id, experiments::learned::LoopController::Mpc { file, .. } if file == "mpc-start") {
+            continue;
+        }
+        let t0 = Instant::now();
+        let f = flight::fly_in(&mpc, study.nominal(), &path, &opts, truth, 0).unwrap();
+        let wall = t0.elapsed().as_secs_f64();
+        let mut s = mpc.init(&f.record.samples[0].state);
+        let mut times = Vec::with_capacity(f.record.samples.len());
+        for sample in &f.record.samples {
+            let t = sample.t;
+            let t0 = Instant::now();
+            black_box(mpc.update_ahead(&mut s, &|a| path.at(t + a), black_box(&sample.state)));
+            times.push(t0.elapsed().as_secs_f64() * 1e3);
+        }
+        times.sort_by(f64::total_cmp);
+        println!(
+            "| {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {wall:.2} | {:.1} |",
+            id.name(),
+            times.len(),
+            percentile(&times, 0.5),
+            percentile(&times, 0.9),
+            percentile(&times, 0.99),
+            times.last().unwrap(),
+            path.duration() / wall,
+        );
+    }
+    println!();
+    let _ = std::fs::remove_dir_all(&out);
+}
+
 criterion_group! {
     name = benches;
     config = Criterion::default().sample_size(50);
-    targets = ticks
+    targets = ticks, model_ticks
 }
 criterion_main!(benches);

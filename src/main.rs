@@ -9,7 +9,7 @@ use clap::{Parser, Subcommand};
 
 mod cli;
 
-use cli::{fly, identify, optbench, robust, run, simulate, tune};
+use cli::{fly, identify, learned, optbench, robust, run, simulate, tune};
 
 #[derive(Parser)]
 #[command(name = "quadpinn", version, about = "Quadcopter plant, PID/FOPID and physics-informed controllers")]
@@ -32,6 +32,8 @@ enum Command {
     Robust(robust::RobustArgs),
     /// Fit a vehicle to flight logs (thrust map, drag; 95 % intervals; held-out errors) and write it as a vehicle file
     Identify(identify::IdentifyArgs),
+    /// The loop from logs to better flight: a true vehicle flies training trajectories, its logs are identified and learned from, and the MPC on the nominal, identified and learned model flies held-out trajectories beside the other controllers
+    LearnedMpc(learned::LearnedArgs),
     /// Minimize classical test functions with every optimizer from seeded random starts and print a Markdown table
     Optbench(optbench::OptbenchArgs),
 }
@@ -44,6 +46,7 @@ fn main() {
         Command::Tune(args) => tune::main(args),
         Command::Robust(args) => robust::main(args),
         Command::Identify(args) => identify::main(args),
+        Command::LearnedMpc(args) => learned::main(args),
         Command::Optbench(args) => optbench::main(args),
     };
     if let Err(e) = result {

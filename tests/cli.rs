@@ -579,3 +579,78 @@ fn fly_lands_with_the_failsafe_when_the_position_fix_is_lost() {
     );
     assert!(!e.contains("CRASHED"), "{e}");
 }
+
+#[test]
+fn learned_mpc_writes_logs_that_identify_reads_back_and_its_report() {
+    // A tiny loop: two training flights, one short held-out circle flown by the MPC on the
+    // learned model; then `identify` on the study's logs fits the study's identified vehicle.
+    let dir = scratch("learned-mpc");
+    let text = experiments::learned::LEARNED_MPC_TOML;
+    let head = &text[..text.find("[[train.trajectory]]").unwrap()];
+    let cfg = format!(
+        r#"{head}
+[[train.trajectory]]
+name = "circle"
+path = {{ kind = "circle", radius_m = 1.0, altitude_m = 1.2, period_s = 4.0, laps = 1.0, ramp_s = 1.0 }}
+
+[[train.trajectory]]
+name = "eight"
+path = {{ kind = "figure_eight", radius_m = 1.2, altitude_m = 1.5, period_s = 5.0, laps = 1.0, ramp_s = 1.0 }}
+
+[learn]
+hidden = [8]
+max_epochs = 20
+patience = 5
+validation = ["eight"]
+
+[test]
+seeds = 2
+mpc = ["mpc-start"]
+models = ["learned"]
+
+[[test.condition]]
+name = "true-state"
+
+[[test.trajectory]]
+name = "circle"
+path = {{ kind = "circle", radius_m = 1.5, altitude_m = 1.4, period_s = 5.0, laps = 0.5, ramp_s = 1.0 }}
+"#
+    );
+    let file = dir.join("tiny.toml");
+    std::fs::write(&file, cfg).unwrap();
+    let out = dir.join("out");
+    let o = quadpinn(&["learned-mpc", file.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let md = String::from_utf8_lossy(&o.stdout);
+    assert!(md.contains("| mpc-start [learned] |"), "{md}");
+    for f in [
+        "report/learned-mpc.md",
+        "report/summary.svg",
+        "report/index.html",
+        "models/identified.toml",
+        "models/fit.json",
+    ] {
+        assert!(out.join(f).exists(), "{f}");
+    }
+    let logs: Vec<String> =
+        ["circle", "eight"].iter().map(|n| out.join(format!("logs/{n}.csv")).display().to_string()).collect();
+    let fitted = dir.join("identified.toml");
+    let mut args = vec!["identify"];
+    args.extend(logs.iter().map(String::as_str));
+    args.extend(["--vehicle", "configs/vehicles/paper.toml", "--rotor-speed-command", "925", "--seeds", "0"]);
+    args.extend(["--out", fitted.to_str().unwrap()]);
+    let o = quadpinn(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let read = |p: &std::path::Path| -> quad_dynamics::params::RawVehicle {
+        toml::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+    };
+    assert_eq!(read(&fitted), read(&out.join("models/identified.toml")));
+    // Again without --resume: refused with the way out named.
+    let o = quadpinn(&["learned-mpc", file.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert!(!o.status.success() && stderr(&o).contains("--resume"), "{}", stderr(&o));
+    expect_error(
+        &["identify", &logs[0], "--rotor-speed-command", "0"],
+        &["`--rotor-speed-command` = 0", "rad/s"],
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

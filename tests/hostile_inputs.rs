@@ -220,6 +220,19 @@ fn readers() -> Vec<Reader> {
             }),
         },
         Reader {
+            name: "loop study config",
+            samples: sample(&["configs/learned-mpc.toml"]),
+            numbers_are_values: true,
+            parse: Box::new(|t| {
+                let cfg = experiments::learned::LearnedConfig::from_toml(t).map_err(|e| e.to_string())?;
+                let raw =
+                    toml::from_str(quad_dynamics::params::PAPER_VEHICLE_TOML).expect("the paper vehicle");
+                experiments::learned::LearnedStudy::new(cfg, &raw, &|_| None)
+                    .map(|_| ())
+                    .map_err(|e| e.to_string())
+            }),
+        },
+        Reader {
             name: "grid config",
             samples: sample(&["configs/ablation.toml"]),
             numbers_are_values: true,
@@ -284,6 +297,7 @@ fn model_sample() -> String {
             drag_h_kg_s: 0.0107,
             drag_z_kg_s: 0.0005,
             motor_tau_s: 0.0,
+            motor_order: 1,
             arm_length_m: 0.046,
             rotational: RotationalCoefficients {
                 gain: nalgebra::Vector3::new(7460.0, 3521.0, 5.5),

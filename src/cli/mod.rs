@@ -9,6 +9,7 @@ use quad_dynamics::params::PAPER_VEHICLE_TOML;
 
 pub mod fly;
 pub mod identify;
+pub mod learned;
 pub mod optbench;
 pub mod robust;
 pub mod run;

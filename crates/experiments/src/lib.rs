@@ -32,6 +32,7 @@ pub mod bench;
 pub mod figures;
 pub mod grid;
 pub mod html;
+pub mod learned;
 pub mod main_job;
 pub mod optbench;
 pub mod replay;

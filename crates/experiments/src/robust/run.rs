@@ -89,16 +89,7 @@ impl Study {
             estimation,
         };
         Ok(Some(match flight {
-            Ok(f) => {
-                let crash = f.crash;
-                let outcome = match (crash, f.landed_s, f.failsafe_s) {
-                    (Some(_), ..) => FlightOutcome::Crashed,
-                    (None, Some(_), _) => FlightOutcome::Landed,
-                    (None, None, Some(_)) => FlightOutcome::FailsafeAirborne,
-                    (None, None, None) => FlightOutcome::Ok,
-                };
-                rec(outcome, crash, Some(f.metrics), f.estimation)
-            }
+            Ok(f) => rec(FlightOutcome::of(&f), f.crash, Some(f.metrics), f.estimation),
             Err(DynamicsError::NonFinite { t_s, .. }) => {
                 rec(FlightOutcome::Crashed, Some(Crash { t_s, reason: CrashReason::NonFinite }), None, None)
             }

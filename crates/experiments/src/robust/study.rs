@@ -74,6 +74,18 @@ pub enum FlightOutcome {
     FailsafeAirborne,
 }
 
+impl FlightOutcome {
+    /// How `flight` ended.
+    pub fn of(flight: &flight::Flight) -> Self {
+        match (flight.crash, flight.landed_s, flight.failsafe_s) {
+            (Some(_), ..) => Self::Crashed,
+            (None, Some(_), _) => Self::Landed,
+            (None, None, Some(_)) => Self::FailsafeAirborne,
+            (None, None, None) => Self::Ok,
+        }
+    }
+}
+
 /// The record of one flight (`flights/ID.json`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FlightRecord {
@@ -124,15 +136,8 @@ impl Study {
         if !(2..=MAX_SEEDS).contains(&s.seeds) {
             return Err(invalid("study.seeds", s.seeds, format!("2 to {MAX_SEEDS}")));
         }
-        let c = &s.crash;
-        if !c.ground_z_m.is_finite() {
-            return Err(invalid("study.crash.ground_z_m", c.ground_z_m, "a finite height"));
-        }
-        if !(c.max_tilt_deg > 0.0 && c.max_tilt_deg <= 180.0) {
-            return Err(invalid("study.crash.max_tilt_deg", c.max_tilt_deg, "in (0, 180]"));
-        }
-        if !(c.max_error_m.is_finite() && c.max_error_m > 0.0) {
-            return Err(invalid("study.crash.max_error_m", c.max_error_m, "a finite distance > 0"));
+        if let Some((field, value, expected)) = s.crash.invalid_field() {
+            return Err(invalid(format!("study.crash.{field}"), value, expected));
         }
         let prepared = prepare(&config.experiment(), vehicle, read)?;
         let names = if s.pinn_cascades.is_empty() {

@@ -93,6 +93,19 @@ impl Default for CrashLimits {
 }
 
 impl CrashLimits {
+    /// The first field out of its range, as `(field, value, allowed)`, or `None`.
+    pub fn invalid_field(&self) -> Option<(&'static str, f64, &'static str)> {
+        if !self.ground_z_m.is_finite() {
+            Some(("ground_z_m", self.ground_z_m, "a finite height"))
+        } else if !(self.max_tilt_deg > 0.0 && self.max_tilt_deg <= 180.0) {
+            Some(("max_tilt_deg", self.max_tilt_deg, "in (0, 180]"))
+        } else if !(self.max_error_m.is_finite() && self.max_error_m > 0.0) {
+            Some(("max_error_m", self.max_error_m, "a finite distance > 0"))
+        } else {
+            None
+        }
+    }
+
     /// The first tick that breaks a limit. From `abandoned_s` on (a failsafe's take-over: the
     /// flight no longer follows the reference) the distance to the reference is no limit.
     pub fn first_crash(
