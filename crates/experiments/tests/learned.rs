@@ -105,6 +105,12 @@ fn the_loop_identifies_the_nominal_vehicle_from_its_own_logs() {
         other => panic!("the motor is {other:?}"),
     }
     let gain = models.identified.rotational.gain;
+    println!(
+        "identified: Jxx {:.4e}, Jyy {:.4e} (nominal {:.4e})",
+        1.0 / gain.x,
+        1.0 / gain.y,
+        nominal.inertia.x
+    );
     for (g, j) in [(gain.x, nominal.inertia.x), (gain.y, nominal.inertia.y)] {
         assert!(rel(1.0 / g, j) < 0.05, "inertia {} against {j}", 1.0 / g);
     }

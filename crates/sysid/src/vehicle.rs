@@ -267,10 +267,16 @@ pub fn to_vehicle(
         FieldSource {
             field: "inertia_kg_m2",
             source: Guess,
-            note: format!(
-                "not identifiable from closed-loop logs (feedback and gyro noise bias the gains towards 0); fitted: {}",
-                fitted_rot(&["Jxx", "Jyy"])
-            ),
+            note: match known {
+                None => format!(
+                    "not identifiable from closed-loop logs (feedback and gyro noise bias the gains towards 0); fitted: {}",
+                    fitted_rot(&["Jxx", "Jyy"])
+                ),
+                Some(_) => format!(
+                    "kept: the gains are relative to the thrust of the given mass (a heavier vehicle's map is lower, its gains higher); fitted: {}",
+                    fitted_rot(&["Jxx", "Jyy"])
+                ),
+            },
         },
         match known {
             None => FieldSource {

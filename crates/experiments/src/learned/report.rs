@@ -34,9 +34,10 @@ pub struct ModelRatios {
     /// The column.
     pub column: String,
     /// `(model, its mean position MAE / the nominal model's)`, in the study's model order
-    /// (NaN where either did not track).
+    /// (NaN where a flight of either crashed).
     pub vs_nominal: Vec<(MpcModel, f64)>,
-    /// The lowest mean position MAE of a controller that is not this file's MPC, and its name.
+    /// The lowest mean position MAE of a controller that is no MPC (flights without a crash),
+    /// and its name.
     pub best_other: Option<(String, f64)>,
 }
 
@@ -89,7 +90,7 @@ pub fn build_report(study: &LearnedStudy, records: &[LoopRecord]) -> LoopReport 
                 .collect();
             let best_other = controllers
                 .iter()
-                .filter(|c| !matches!(c, LoopController::Mpc { file: f, .. } if f == file))
+                .filter(|c| matches!(c, LoopController::File(_)))
                 .map(|c| (c.name(), mean(col, &c.name())))
                 .filter(|(_, v)| v.is_finite())
                 .min_by(|a, b| a.1.total_cmp(&b.1));
@@ -150,7 +151,7 @@ impl LoopReport {
         }
         if !self.ratios.is_empty() {
             let models: Vec<MpcModel> = self.ratios[0].vs_nominal.iter().map(|(m, _)| *m).collect();
-            s.push_str("\nEach model's MPC against the same file on the nominal model (position MAE ratio; below 1 is better; the goal: learned <= 0.5), and the best controller that is not this MPC file:\n\n| MPC file | column |");
+            s.push_str("\nEach model's MPC against the same file on the nominal model (position MAE ratio; below 1 is better; the goal: learned <= 0.5), and the best controller that is no MPC:\n\n| MPC file | column |");
             for m in &models {
                 s.push_str(&format!(" {} |", m.name()));
             }
@@ -307,9 +308,17 @@ impl LoopReport {
                 for file in &files {
                     let color = crate::figures::family_color(file, 0);
                     let dashed = file.contains("realistic");
-                    let mut pts = Vec::new();
+                    // The line's runs of models that tracked, broken where one did not.
+                    let mut runs: Vec<Vec<(f64, f64)>> = vec![Vec::new()];
                     for (m, model) in models.iter().enumerate() {
                         let name = format!("{file} [{}]", model.name());
+                        let tracked = self.cell(&col, &name).is_some_and(|c| {
+                            let s = c.position_mae_m;
+                            s.n > 0 && s.mean > 0.0
+                        });
+                        if !tracked && runs.last().is_some_and(|r| !r.is_empty()) {
+                            runs.push(Vec::new());
+                        }
                         let Some(c) = self.cell(&col, &name) else { continue };
                         let s = c.position_mae_m;
                         let x = m as f64;
@@ -340,20 +349,25 @@ impl LoopReport {
                         chart
                             .draw_series(std::iter::once(Circle::new((x, mean), 4, style)))
                             .map_err(|x| e(&x))?;
-                        pts.push((x, mean));
+                        runs.last_mut().expect("a run").push((x, mean));
                     }
                     let style = color.stroke_width(2);
-                    let drawn = if dashed {
-                        chart.draw_series(DashedLineSeries::new(pts, 6, 4, style))
-                    } else {
-                        chart.draw_series(LineSeries::new(pts, style))
-                    };
-                    drawn.map_err(|x| e(&x))?.label(file.clone()).legend(move |(x, y)| {
-                        let gap = if dashed { 12 } else { 7 };
-                        EmptyElement::at((x, y))
-                            + PathElement::new(vec![(0, 0), (7, 0)], style)
-                            + PathElement::new(vec![(gap, 0), (20, 0)], style)
-                    });
+                    for (k, run) in runs.into_iter().filter(|r| !r.is_empty()).enumerate() {
+                        let drawn = if dashed {
+                            chart.draw_series(DashedLineSeries::new(run, 6, 4, style))
+                        } else {
+                            chart.draw_series(LineSeries::new(run, style))
+                        }
+                        .map_err(|x| e(&x))?;
+                        if k == 0 {
+                            drawn.label(file.clone()).legend(move |(x, y)| {
+                                let gap = if dashed { 12 } else { 7 };
+                                EmptyElement::at((x, y))
+                                    + PathElement::new(vec![(0, 0), (7, 0)], style)
+                                    + PathElement::new(vec![(gap, 0), (20, 0)], style)
+                            });
+                        }
+                    }
                 }
                 if i == 0 {
                     chart
@@ -374,11 +388,17 @@ impl LoopReport {
     /// The summary figure: a panel per trajectory and condition, every controller's mean and 95 %
     /// interval on a log axis (the robustness study's figure).
     pub fn figure(&self) -> Result<String, FigureError> {
+        // The row labels' room is the robustness study's: the longest model name shortened.
+        let short = |name: &str| name.replace("[identified-vehicle]", "[vehicle file]");
         let report = Report {
             reference: self.columns.first().cloned().unwrap_or_default(),
             conditions: self.columns.clone(),
-            controllers: self.controllers.clone(),
-            cells: self.cells.clone(),
+            controllers: self.controllers.iter().map(|c| short(c)).collect(),
+            cells: self
+                .cells
+                .iter()
+                .map(|c| Cell { controller: short(&c.controller), ..c.clone() })
+                .collect(),
             missing: self.missing,
             pinns: Vec::new(),
         };
