@@ -202,4 +202,8 @@ fn bad_study_files_name_the_field() {
     );
     check(base.replace("mass_factor = 1.1", "mass_factor = 9.0"), "mass_factor");
     check(base.replace("controller = \"pid-realistic\"", "controller = \"nope\""), "nope");
+    let mut plus = paper();
+    plus.rotors.layout = quad_dynamics::params::Layout::Plus;
+    let err = LearnedStudy::new(LearnedConfig::from_toml(&base).unwrap(), &plus, &|_| None).unwrap_err();
+    assert!(err.to_string().contains("rotors.layout"), "{err}");
 }

@@ -377,6 +377,13 @@ impl LearnedStudy {
         read: &dyn Fn(&str) -> Option<String>,
     ) -> Result<Self, LearnedError> {
         let nominal = Vehicle::try_from(raw.clone())?;
+        if nominal.layout != quad_dynamics::params::Layout::X {
+            return Err(invalid(
+                "vehicle rotors.layout",
+                "\"plus\"",
+                "\"x\": the identification's torques are those of the X layout",
+            ));
+        }
         let vehicle = &nominal;
         let t = &config.test;
         if !(2..=MAX_SEEDS).contains(&t.seeds) {
