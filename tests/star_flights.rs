@@ -159,3 +159,33 @@ fn the_offset_free_mpc_flies_on_the_ekf_in_turbulence_and_the_same_seed_gives_th
     let b = flight_in(MPC_REALISTIC, &conditions, 3);
     assert_eq!(a.record.samples, b.record.samples, "the same seed, the same flight");
 }
+
+const MPC_OFFSET_FREE: &str = include_str!("../configs/controllers/mpc-offset-free.toml");
+
+#[test]
+fn the_whole_offset_estimate_removes_static_model_errors() {
+    // Mass +20 %, the centre of mass 1 cm forward and one motor at 85 %, the true state: the
+    // acceleration offset alone leaves the torque bias and the thrust-gain error (7.8 cm); with
+    // the angular offset and the thrust gain the MPC tracks below the LQR tuned for the EKF, whose
+    // integrators take these errors out.
+    let cfg = ExperimentConfig::star();
+    let conditions = flight::conditions::ConditionsConfig {
+        mismatch: flight::conditions::MismatchConfig {
+            mass_factor: 1.2,
+            com_offset_m: [0.01, 0.0, 0.0],
+            motor_efficiency: [0.85, 1.0, 1.0, 1.0],
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let conditions = Conditions::new(conditions, &cfg.sim.options(), &Vehicle::paper()).unwrap();
+    let position = |f: &Flight| (0..3).map(|i| mae(f, i)).sum::<f64>() / 3.0;
+    let (plain, whole, lqr) = (
+        flight_in(MPC_REALISTIC, &conditions, 0),
+        flight_in(MPC_OFFSET_FREE, &conditions, 0),
+        flight_in(LQR_REALISTIC, &conditions, 0),
+    );
+    let (p, w, l) = (position(&plain), position(&whole), position(&lqr));
+    println!("position MAE: mpc-realistic {p:.4e}, mpc-offset-free {w:.4e}, lqr-realistic {l:.4e} m");
+    assert!(whole.crash.is_none() && w < 1e-3 && w < 0.05 * p && w < l, "{w} against {p} and {l}");
+}

@@ -94,7 +94,7 @@ fn the_prediction_is_the_plants_integration() {
     let w = vehicle.hover_speed();
     let inputs: Vec<[f64; 4]> =
         (0..mpc.steps()).map(|k| [w + 30.0, w - 20.0 * (k % 3) as f64, w, w + 5.0]).collect();
-    let predicted = mpc.predict(&x0, &inputs, &Vector3::zeros());
+    let predicted = mpc.predict(&x0, &inputs, &control_pid::mpc::Offset::default());
     let stepper = mpc.stepper();
     let h = stepper.step_s / stepper.substeps as f64;
     let (mut x, mut fine) = (x0, x0);
@@ -165,4 +165,11 @@ fn bad_fields_are_named_with_their_ranges() {
     let short = REFERENCE_MPC_TOML.replace("step_s = 0.025", "step_s = 0.001");
     let err = Mpc::from_toml(&short, &Vehicle::paper(), DT).unwrap_err().to_string();
     assert!(err.contains("horizon.step_s") && err.contains("tick period"), "{err}");
+    let offsets = format!(
+        "{REFERENCE_MPC_TOML}\n[offset_free]\ngain = 0.1\nmax_m_s2 = 3.0\nangular_gain = 0.0\nthrust_gain = 2.0\nmax_rad_s2 = -1.0\n"
+    );
+    let err = Mpc::from_toml(&offsets, &Vehicle::paper(), DT).unwrap_err().to_string();
+    for field in ["offset_free.angular_gain", "offset_free.thrust_gain", "offset_free.max_rad_s2"] {
+        assert!(err.contains(field), "{field} not in {err}");
+    }
 }

@@ -50,7 +50,15 @@
 //! derivative and estimated each tick from the velocity the model predicted for the previous
 //! tick's state and command: `d <- d + gain (v_measured - v_predicted) / dt`, its norm clamped to
 //! `max_m_s2`. A mass or thrust error is a constant acceleration offset to first order, which this
-//! removes in steady state.
+//! removes in steady state. With `angular_gain`, a body-frame angular acceleration offset is
+//! estimated the same way from the body rates, `d_w <- d_w + angular_gain (w_measured -
+//! w_predicted) / dt` (norm within `max_rad_s2`) and added to the model's body-rate derivative: a
+//! torque bias (a centre-of-mass offset, a weak motor) that the translational offset can only
+//! answer with a tilt it does not predict. With `thrust_gain`, the velocity innovation's part
+//! along the model's specific force `f = v_dot + g e_z` goes into a relative thrust-gain error
+//! `k <- k + thrust_gain (e . f) / |f|^2` (within +-0.5; the model's `f` is taken `1 + k` times)
+//! and only the rest into the offset: a mass or thrust-coefficient error scales with the thrust
+//! in motion, which a constant offset follows only with a lag.
 //!
 //! ## The rotor state
 //!
@@ -99,7 +107,7 @@ use crate::controller::{Controller, ControllerKind};
 use crate::error::{Checks, ControlError};
 use crate::flatness::{FlatModel, FlatOutput, flat_state};
 use model::{InputJacobian, StateJacobian};
-pub use model::{Model, Stepper};
+pub use model::{Model, Offset, Stepper};
 pub use qp::{Bound, BoxQp};
 
 /// The bundled starting file, configs/controllers/mpc-start.toml.
@@ -157,7 +165,23 @@ pub struct RawOffsetFree {
     pub gain: f64,
     /// Largest offset, m/s^2, `> 0`.
     pub max_m_s2: f64,
+    /// Fraction of the body-rate innovation taken per tick into the angular offset (a torque
+    /// bias), `0 < angular_gain <= 1`; absent: no angular offset.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub angular_gain: Option<f64>,
+    /// Largest angular offset, rad/s^2, `> 0` (default [`DEFAULT_MAX_ANGULAR_OFFSET`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_rad_s2: Option<f64>,
+    /// Fraction of the innovation along the model's specific force taken per tick into the
+    /// thrust-gain estimate ([`Offset::thrust_gain`], within +-0.5), `0 < thrust_gain <= 1`;
+    /// then the acceleration offset takes only the innovation across it. Absent: none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub thrust_gain: Option<f64>,
 }
+
+/// The default largest angular offset, rad/s^2 (a 2 cm centre-of-mass offset of the paper's
+/// vehicle at hover is about 20).
+pub const DEFAULT_MAX_ANGULAR_OFFSET: f64 = 100.0;
 
 /// The optional `[solver]` section.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -258,8 +282,8 @@ pub struct MpcState {
     /// Node inputs of the last solution, `N`.
     pub inputs: Vec<RotorCommand>,
     working: Vec<Bound>,
-    /// The acceleration-offset estimate, world frame, m/s^2 (zero without `[offset_free]`).
-    pub offset: Vector3<f64>,
+    /// The offset estimate (zero without `[offset_free]`).
+    pub offset: Offset,
     last: Option<(StateVector, RotorCommand)>,
     /// Counters.
     pub stats: MpcStats,
@@ -327,6 +351,15 @@ impl Mpc {
         if let Some(o) = &raw.offset_free {
             c.check(o.gain > 0.0 && o.gain <= 1.0, "offset_free.gain", o.gain, "0 < gain <= 1");
             c.positive("offset_free.max_m_s2", o.max_m_s2);
+            if let Some(g) = o.angular_gain {
+                c.check(g > 0.0 && g <= 1.0, "offset_free.angular_gain", g, "0 < angular_gain <= 1");
+            }
+            if let Some(m) = o.max_rad_s2 {
+                c.positive("offset_free.max_rad_s2", m);
+            }
+            if let Some(g) = o.thrust_gain {
+                c.check(g > 0.0 && g <= 1.0, "offset_free.thrust_gain", g, "0 < thrust_gain <= 1");
+            }
         }
         c.check(raw.solver.max_iterations >= 1, "solver.max_iterations", raw.solver.max_iterations, ">= 1");
         c.finish()?;
@@ -343,7 +376,13 @@ impl Mpc {
         }
         Ok(Self {
             dt_s,
-            stepper: Stepper::new(model, h.step_s, h.substeps, (vehicle.speed_min, vehicle.speed_max)),
+            stepper: Stepper::new(
+                model,
+                h.step_s,
+                h.substeps,
+                (vehicle.speed_min, vehicle.speed_max),
+                vehicle.gravity,
+            ),
             flat: FlatModel::of(vehicle),
             mixer: Mixer::new(vehicle),
             weights,
@@ -374,7 +413,7 @@ impl Mpc {
 
     /// The reference at the nodes: `ahead(s)` is the flat output `s` seconds ahead of now, moved
     /// within `position_error_m` of the measured position.
-    fn horizon(&self, ahead: &dyn Fn(f64) -> FlatOutput, x: &StateVector) -> Horizon {
+    fn horizon(&self, ahead: &dyn Fn(f64) -> FlatOutput, x: &StateVector, thrust_gain: f64) -> Horizon {
         let n = self.steps();
         let mut outputs: Vec<FlatOutput> = (0..=n).map(|k| ahead(k as f64 * self.stepper.step_s)).collect();
         let error = block(x, idx::POS) - outputs[0].position;
@@ -391,7 +430,13 @@ impl Mpc {
         for r in &outputs {
             let fs = flat_state(&self.flat, r);
             let w2 =
-                self.mixer.squared_speeds(&Vector4::new(fs.thrust, fs.torque.x, fs.torque.y, fs.torque.z));
+                // A thrust-gain estimate: the model's thrust is 1 + k times the vehicle's.
+                self.mixer.squared_speeds(&Vector4::new(
+                    fs.thrust / (1.0 + thrust_gain),
+                    fs.torque.x,
+                    fs.torque.y,
+                    fs.torque.z,
+                ));
             let speeds: RotorCommand = std::array::from_fn(|i| w2[i].clamp(w2_min, w2_max).sqrt());
             let mut s = StateVector::zeros();
             s.fixed_rows_mut::<3>(idx::POS).copy_from(&r.position);
@@ -467,12 +512,27 @@ impl Mpc {
         let (Some(o), Some((x_prev, u_prev))) = (&self.raw.offset_free, s.last) else { return };
         let substeps = (self.dt_s / 0.005).ceil().max(1.0) as usize;
         let predicted = self.stepper.advance(&x_prev, &u_prev, &s.offset, self.dt_s, substeps);
-        let innovation = (block(x, idx::VEL) - block(&predicted, idx::VEL)) / self.dt_s;
+        let clamped = |v: Vector3<f64>, max: f64| if v.norm() > max { v * (max / v.norm()) } else { v };
+        let mut innovation = (block(x, idx::VEL) - block(&predicted, idx::VEL)) / self.dt_s;
+        if let Some(g) = o.thrust_gain {
+            // The part along the model's specific force is a thrust-gain error.
+            let mut force = block(&self.stepper.deriv(&x_prev, &u_prev, &Offset::default()), idx::VEL);
+            force.z += self.stepper.gravity;
+            let norm2 = force.norm_squared();
+            let along = innovation.dot(&force) / norm2;
+            if along.is_finite() && norm2 > 1e-6 {
+                s.offset.thrust_gain = (s.offset.thrust_gain + g * along).clamp(-0.5, 0.5);
+                innovation -= force * along;
+            }
+        }
         if innovation.iter().all(|v| v.is_finite()) {
-            s.offset += innovation * o.gain;
-            let norm = s.offset.norm();
-            if norm > o.max_m_s2 {
-                s.offset *= o.max_m_s2 / norm;
+            s.offset.linear_m_s2 = clamped(s.offset.linear_m_s2 + innovation * o.gain, o.max_m_s2);
+        }
+        if let Some(g) = o.angular_gain {
+            let innovation = (block(x, idx::OMEGA) - block(&predicted, idx::OMEGA)) / self.dt_s;
+            if innovation.iter().all(|v| v.is_finite()) {
+                let max = o.max_rad_s2.unwrap_or(DEFAULT_MAX_ANGULAR_OFFSET);
+                s.offset.angular_rad_s2 = clamped(s.offset.angular_rad_s2 + innovation * g, max);
             }
         }
     }
@@ -487,7 +547,7 @@ impl Mpc {
         x: &StateVector,
     ) -> CascadeCommand {
         s.stats.ticks += 1;
-        let reference = self.horizon(ahead, x);
+        let reference = self.horizon(ahead, x, s.offset.thrust_gain);
         if !x.iter().all(|v| v.is_finite()) {
             return self.fall_back(s, &reference, x);
         }
@@ -655,19 +715,14 @@ impl Mpc {
     /// The QP the next [`Mpc::update_ahead`] from `s` would solve (for tests and benchmarks).
     pub fn next_qp(&self, s: &MpcState, ahead: &dyn Fn(f64) -> FlatOutput, x: &StateVector) -> BoxQp {
         let mut s = s.clone();
-        let reference = self.horizon(ahead, x);
+        let reference = self.horizon(ahead, x, s.offset.thrust_gain);
         self.estimate_offset(&mut s, x);
         let x = self.warm_start(&mut s, &reference, x);
         self.condense(&s, &reference, &x).qp
     }
 
     /// The open-loop prediction of `inputs` from `x` on the model (node states, `inputs.len() + 1`).
-    pub fn predict(
-        &self,
-        x: &StateVector,
-        inputs: &[RotorCommand],
-        offset: &Vector3<f64>,
-    ) -> Vec<StateVector> {
+    pub fn predict(&self, x: &StateVector, inputs: &[RotorCommand], offset: &Offset) -> Vec<StateVector> {
         let mut out = vec![*x];
         for u in inputs {
             let next = self.stepper.step(out.last().expect("starts with x"), u, offset);
@@ -704,7 +759,7 @@ impl Controller for Mpc {
             states: Vec::new(),
             inputs: Vec::new(),
             working: Vec::new(),
-            offset: Vector3::zeros(),
+            offset: Offset::default(),
             last: None,
             stats: MpcStats::default(),
         }

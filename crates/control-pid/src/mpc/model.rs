@@ -15,6 +15,21 @@ use quad_dynamics::{Plant, Wind};
 /// not a prediction model).
 pub type Model = Arc<dyn Plant<State = StateVector, Input = RotorCommand, Disturbance = Wind> + Send + Sync>;
 
+/// The offset-free estimate ([`crate::mpc`]'s `[offset_free]`): accelerations the model lacks,
+/// added to its velocity and body-rate derivatives.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Offset {
+    /// World-frame linear acceleration, m/s^2 (a mass or thrust error, to first order).
+    pub linear_m_s2: Vector3<f64>,
+    /// Body-frame angular acceleration, rad/s^2 (a torque bias: a centre-of-mass offset, a weak
+    /// motor).
+    pub angular_rad_s2: Vector3<f64>,
+    /// Relative error of the model's specific force (everything but gravity): its velocity
+    /// derivative plus `g e_z` is taken `1 + thrust_gain` times (a mass or thrust-coefficient
+    /// error, which scales with the thrust in motion).
+    pub thrust_gain: f64,
+}
+
 /// State-transition Jacobian of one node interval.
 pub type StateJacobian = SMatrix<f64, STATE_DIM, STATE_DIM>;
 /// Input Jacobian of one node interval.
@@ -30,6 +45,9 @@ pub struct Stepper {
     pub substeps: usize,
     /// Rotor speed limits: the finite differences of an input at a limit go inward.
     pub speed_range: (f64, f64),
+    /// Gravity, m/s^2 (the specific force of [`Offset::thrust_gain`] is the velocity derivative
+    /// plus `g e_z`).
+    pub gravity: f64,
 }
 
 impl std::fmt::Debug for Stepper {
@@ -43,16 +61,30 @@ impl std::fmt::Debug for Stepper {
 }
 
 impl Stepper {
-    /// `model` stepped over `step_s` in `substeps` RK4 steps.
-    pub fn new(model: Model, step_s: f64, substeps: usize, speed_range: (f64, f64)) -> Self {
-        Self { model, step_s, substeps, speed_range }
+    /// `model` stepped over `step_s` in `substeps` RK4 steps, under `gravity`.
+    pub fn new(model: Model, step_s: f64, substeps: usize, speed_range: (f64, f64), gravity: f64) -> Self {
+        Self { model, step_s, substeps, speed_range, gravity }
     }
 
-    /// The model's derivative with the world-frame acceleration `offset` added to the velocity's.
-    pub fn deriv(&self, x: &StateVector, u: &RotorCommand, offset: &Vector3<f64>) -> StateVector {
+    /// The model's derivative with the `offset` accelerations added to the velocity's and the
+    /// body rates'.
+    pub fn deriv(&self, x: &StateVector, u: &RotorCommand, offset: &Offset) -> StateVector {
         let mut dx = self.model.deriv(0.0, x, u, &Wind::None);
+        if offset.thrust_gain != 0.0 {
+            dx[idx::VEL + 2] += self.gravity;
+            for i in 0..3 {
+                dx[idx::VEL + i] *= 1.0 + offset.thrust_gain;
+            }
+            dx[idx::VEL + 2] -= self.gravity;
+        }
         for i in 0..3 {
-            dx[idx::VEL + i] += offset[i];
+            dx[idx::VEL + i] += offset.linear_m_s2[i];
+        }
+        // Only when estimated: an added zero would still turn a -0 into a +0.
+        if offset.angular_rad_s2 != Vector3::zeros() {
+            for i in 0..3 {
+                dx[idx::OMEGA + i] += offset.angular_rad_s2[i];
+            }
         }
         dx
     }
@@ -62,7 +94,7 @@ impl Stepper {
         &self,
         x: &StateVector,
         u: &RotorCommand,
-        offset: &Vector3<f64>,
+        offset: &Offset,
         duration_s: f64,
         substeps: usize,
     ) -> StateVector {
@@ -80,7 +112,7 @@ impl Stepper {
     }
 
     /// One node interval.
-    pub fn step(&self, x: &StateVector, u: &RotorCommand, offset: &Vector3<f64>) -> StateVector {
+    pub fn step(&self, x: &StateVector, u: &RotorCommand, offset: &Offset) -> StateVector {
         self.advance(x, u, offset, self.step_s, self.substeps)
     }
 
@@ -90,7 +122,7 @@ impl Stepper {
         &self,
         x: &StateVector,
         u: &RotorCommand,
-        offset: &Vector3<f64>,
+        offset: &Offset,
     ) -> (StateVector, StateJacobian, InputJacobian) {
         let f0 = self.step(x, u, offset);
         let mut a = StateJacobian::zeros();
