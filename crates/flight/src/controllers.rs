@@ -7,7 +7,7 @@ use quad_dynamics::Vehicle;
 use crate::RunError;
 
 /// The controller files bundled with the program, by name.
-pub const BUNDLED_CONTROLLERS: [(&str, &str); 16] = [
+pub const BUNDLED_CONTROLLERS: [(&str, &str); 17] = [
     ("pid-reference", include_str!("../../../configs/controllers/pid-reference.toml")),
     ("pid-tuned", include_str!("../../../configs/controllers/pid-tuned.toml")),
     ("fopid-start", include_str!("../../../configs/controllers/fopid-start.toml")),
@@ -24,6 +24,7 @@ pub const BUNDLED_CONTROLLERS: [(&str, &str); 16] = [
     ("lqr-realistic", include_str!("../../../configs/controllers/lqr-realistic.toml")),
     ("mpc-start", include_str!("../../../configs/controllers/mpc-start.toml")),
     ("mpc-realistic", include_str!("../../../configs/controllers/mpc-realistic.toml")),
+    ("mpc-offset-free", include_str!("../../../configs/controllers/mpc-offset-free.toml")),
 ];
 
 /// The text of a controller by bundled name, or read from a path (the caller does the IO).

@@ -231,7 +231,7 @@ impl LoopReport {
         let mut svg = String::new();
         {
             let (cols, rows) = (trajectories.len().max(1), conditions.len().max(1));
-            let root = SVGBackend::with_string(&mut svg, (460 * cols as u32 + 40, 60 + 380 * rows as u32))
+            let root = SVGBackend::with_string(&mut svg, (460 * cols as u32 + 40, 75 + 380 * rows as u32))
                 .into_drawing_area();
             root.fill(&WHITE).map_err(|x| e(&x))?;
             let root = root
@@ -240,7 +240,9 @@ impl LoopReport {
                     ("sans-serif", 15),
                 )
                 .map_err(|x| e(&x))?;
-            let panels = root.split_evenly((rows, cols));
+            // The panels, and a strip below them for the key (a key inside a panel hides points).
+            let (area, strip) = root.split_vertically(380 * rows as u32);
+            let panels = area.split_evenly((rows, cols));
             for (i, panel) in panels.iter().enumerate() {
                 let (cond, traj) = (&conditions[i / cols], &trajectories[i % cols]);
                 let col = column(traj, cond);
@@ -275,39 +277,29 @@ impl LoopReport {
                     let s = c.position_mae_m;
                     let color = crate::figures::family_color(name, k);
                     if s.n == 0 || s.mean.is_nan() || s.mean <= 0.0 {
-                        // Every flight crashed: named in the legend, no line.
-                        let none: Vec<(f64, f64)> = Vec::new();
-                        chart
-                            .draw_series(LineSeries::new(none, color.stroke_width(1)))
-                            .map_err(|x| e(&x))?
-                            .label(format!("{name}: every flight crashed"))
-                            .legend(move |(x, y)| Cross::new((x + 10, y), 4, color.stroke_width(2)));
+                        // Every flight crashed: no line (the key says so).
                         continue;
                     }
                     let y = s.mean * 100.0;
                     let line = vec![(-0.5, y), (n as f64 - 0.5, y)];
                     let style = color.stroke_width(1);
-                    let dashed = name.contains("realistic");
-                    let drawn = if dashed {
-                        chart.draw_series(DashedLineSeries::new(line, 5, 4, style))
+                    if name.contains("realistic") {
+                        chart.draw_series(DashedLineSeries::new(line, 5, 4, style)).map_err(|x| e(&x))?;
                     } else {
-                        chart.draw_series(LineSeries::new(line, style))
-                    };
-                    let label = if c.crashed > 0 {
-                        format!("{name} ({}/{} crashed)", c.crashed, c.flights)
-                    } else {
-                        (*name).clone()
-                    };
-                    drawn.map_err(|x| e(&x))?.label(label).legend(move |(x, y)| {
-                        let gap = if dashed { 12 } else { 7 };
-                        EmptyElement::at((x, y))
-                            + PathElement::new(vec![(0, 0), (7, 0)], style)
-                            + PathElement::new(vec![(gap, 0), (20, 0)], style)
-                    });
+                        chart.draw_series(LineSeries::new(line, style)).map_err(|x| e(&x))?;
+                    }
                 }
                 for file in &files {
                     let color = crate::figures::family_color(file, 0);
-                    let dashed = file.contains("realistic");
+                    // The files' line styles: solid, the files tuned for the realistic
+                    // conditions dashed (the study's convention), the whole offset estimate dotted.
+                    let (dash, gap) = if file.contains("offset-free") {
+                        (2, 3)
+                    } else if file.contains("realistic") {
+                        (6, 4)
+                    } else {
+                        (0, 0)
+                    };
                     // The line's runs of models that tracked, broken where one did not.
                     let mut runs: Vec<Vec<(f64, f64)>> = vec![Vec::new()];
                     for (m, model) in models.iter().enumerate() {
@@ -352,33 +344,60 @@ impl LoopReport {
                         runs.last_mut().expect("a run").push((x, mean));
                     }
                     let style = color.stroke_width(2);
-                    for (k, run) in runs.into_iter().filter(|r| !r.is_empty()).enumerate() {
-                        let drawn = if dashed {
-                            chart.draw_series(DashedLineSeries::new(run, 6, 4, style))
+                    for run in runs.into_iter().filter(|r| !r.is_empty()) {
+                        if dash > 0 {
+                            chart
+                                .draw_series(DashedLineSeries::new(run, dash, gap, style))
+                                .map_err(|x| e(&x))?;
                         } else {
-                            chart.draw_series(LineSeries::new(run, style))
-                        }
-                        .map_err(|x| e(&x))?;
-                        if k == 0 {
-                            drawn.label(file.clone()).legend(move |(x, y)| {
-                                let gap = if dashed { 12 } else { 7 };
-                                EmptyElement::at((x, y))
-                                    + PathElement::new(vec![(0, 0), (7, 0)], style)
-                                    + PathElement::new(vec![(gap, 0), (20, 0)], style)
-                            });
+                            chart.draw_series(LineSeries::new(run, style)).map_err(|x| e(&x))?;
                         }
                     }
                 }
-                if i == 0 {
-                    chart
-                        .configure_series_labels()
-                        .background_style(WHITE.mix(0.85))
-                        .border_style(BLACK)
-                        .label_font(("sans-serif", 11))
-                        .position(SeriesLabelPosition::LowerLeft)
-                        .draw()
-                        .map_err(|x| e(&x))?;
+            }
+            // The key: each series' line pattern and name in a row; a controller whose every
+            // flight crashed in every panel is named with a cross.
+            let crashed_everywhere = |name: &str| {
+                self.columns
+                    .iter()
+                    .all(|col| self.cell(col, name).is_none_or(|c| c.position_mae_m.n == 0 && c.crashed > 0))
+            };
+            let mut keys: Vec<(String, RGBColor, (i32, i32), bool)> = others
+                .iter()
+                .enumerate()
+                .map(|(k, name)| {
+                    let dash = if name.contains("realistic") { (5, 4) } else { (0, 0) };
+                    (name.to_string(), crate::figures::family_color(name, k), dash, crashed_everywhere(name))
+                })
+                .collect();
+            for file in &files {
+                let dash = if file.contains("offset-free") {
+                    (2, 3)
+                } else if file.contains("realistic") {
+                    (6, 4)
+                } else {
+                    (0, 0)
+                };
+                keys.push((format!("{file} (MPC)"), crate::figures::family_color(file, 0), dash, false));
+            }
+            let mut x = 60;
+            for (name, color, (d, g), crashed) in keys {
+                let style = color.stroke_width(2);
+                if crashed {
+                    strip.draw(&Cross::new((x + 10, 20), 5, style)).map_err(|x| e(&x))?;
+                } else {
+                    let mut a = 0;
+                    while a < 24 {
+                        let b = if d > 0 { (a + d).min(24) } else { 24 };
+                        strip
+                            .draw(&PathElement::new(vec![(x + a, 20), (x + b, 20)], style))
+                            .map_err(|x| e(&x))?;
+                        a = if d > 0 { a + d + g } else { 24 };
+                    }
                 }
+                let label = if crashed { format!("{name}: every flight crashed") } else { name };
+                strip.draw(&Text::new(label.clone(), (x + 30, 14), ("sans-serif", 12))).map_err(|x| e(&x))?;
+                x += 44 + 7 * label.len() as i32;
             }
             root.present().map_err(|x| e(&x))?;
         }
