@@ -65,11 +65,7 @@ pub fn main(args: LearnedArgs) -> Result<()> {
     let study = LearnedStudy::new(cfg, &raw, &read).with_context(|| format!("study file {name}"))?;
     let jobs = args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let opts = LearnedOptions { jobs, resume: args.resume, out: args.out.clone() };
-    let bar = indicatif::ProgressBar::new(0);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template("{msg:28} {bar:40} {pos}/{len} ({elapsed}, eta {eta})")
-            .expect("valid template"),
-    );
+    let bar = super::study_bar();
     let say = |s: String| if bar.is_hidden() { eprintln!("{s}") } else { bar.println(s) };
     let t0 = Instant::now();
     let (_, flown) = run_study(&study, &opts, &|e| match e {
@@ -114,21 +110,7 @@ pub fn main(args: LearnedArgs) -> Result<()> {
     bar.finish_and_clear();
     let wall_s = t0.elapsed().as_secs_f64();
     eprintln!("flew {flown} held-out flights in {wall_s:.1} s with {jobs} jobs");
-    let started =
-        std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
-    let meta = serde_json::json!({
-        "study": name,
-        "vehicle": vehicle_name,
-        "git_revision": git_revision(),
-        "jobs": jobs,
-        "flights_flown": flown,
-        "wall_s": wall_s,
-        "finished_unix_s": started,
-    });
-    write_bytes(
-        &args.out.join(format!("invocation-{started}.json")),
-        serde_json::to_string_pretty(&meta)?.as_bytes(),
-    )?;
+    super::write_invocation(&args.out, &name, &vehicle_name, jobs, flown, wall_s)?;
     write_report(&study, &args.out)
 }
 

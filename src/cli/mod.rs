@@ -16,6 +16,44 @@ pub mod run;
 pub mod simulate;
 pub mod tune;
 
+/// The progress bar of a study's flights (length set when they start).
+pub(crate) fn study_bar() -> indicatif::ProgressBar {
+    let bar = indicatif::ProgressBar::new(0);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{msg:28} {bar:40} {pos}/{len} ({elapsed}, eta {eta})")
+            .expect("valid template"),
+    );
+    bar
+}
+
+/// The provenance of a study's invocation, `out/invocation-T.json` (outside the records, which
+/// stay byte-identical): the study and vehicle files, the git revision, jobs, flights, wall time.
+pub(crate) fn write_invocation(
+    out: &std::path::Path,
+    study: &str,
+    vehicle: &str,
+    jobs: usize,
+    flown: usize,
+    wall_s: f64,
+) -> Result<()> {
+    let finished =
+        std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
+    let meta = serde_json::json!({
+        "study": study,
+        "vehicle": vehicle,
+        "git_revision": git_revision(),
+        "jobs": jobs,
+        "flights_flown": flown,
+        "wall_s": wall_s,
+        "finished_unix_s": finished,
+    });
+    experiments::store::write_bytes(
+        &out.join(format!("invocation-{finished}.json")),
+        serde_json::to_string_pretty(&meta)?.as_bytes(),
+    )?;
+    Ok(())
+}
+
 /// The text of `path`, or of the embedded default `(name, text)`, with the name to report.
 /// The vehicle file at `path`, validated, or the paper's vehicle (compiled in).
 pub(crate) fn load_vehicle(path: &Option<PathBuf>) -> Result<Vehicle> {

@@ -9,7 +9,7 @@ use experiments::robust::{ROBUST_TOML, RobustConfig, RobustOptions, Study, Study
 use experiments::store::write_bytes;
 use quad_dynamics::Vehicle;
 
-use super::{git_revision, read_or_default};
+use super::read_or_default;
 
 #[derive(clap::Args)]
 pub struct RobustArgs {
@@ -82,11 +82,7 @@ pub fn main(args: RobustArgs) -> Result<()> {
         Ok(_) => {}
         Err(_) => write_bytes(&vehicle_file, vehicle_text.as_bytes())?,
     }
-    let bar = indicatif::ProgressBar::new(0);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template("{msg:28} {bar:40} {pos}/{len} ({elapsed}, eta {eta})")
-            .expect("valid template"),
-    );
+    let bar = super::study_bar();
     let say = |s: String| if bar.is_hidden() { eprintln!("{s}") } else { bar.println(s) };
     let t0 = Instant::now();
     let flown = run_study(&study, &opts, &|e| match e {
@@ -119,22 +115,7 @@ pub fn main(args: RobustArgs) -> Result<()> {
     bar.finish_and_clear();
     let wall_s = t0.elapsed().as_secs_f64();
     eprintln!("flew {flown} flights in {wall_s:.1} s with {jobs} jobs");
-    // Provenance of this invocation (outside flights/, whose records stay byte-identical).
-    let started =
-        std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
-    let meta = serde_json::json!({
-        "study": name,
-        "vehicle": vehicle_name,
-        "git_revision": git_revision(),
-        "jobs": jobs,
-        "flights_flown": flown,
-        "wall_s": wall_s,
-        "finished_unix_s": started,
-    });
-    write_bytes(
-        &args.out.join(format!("invocation-{started}.json")),
-        serde_json::to_string_pretty(&meta)?.as_bytes(),
-    )?;
+    super::write_invocation(&args.out, &name, &vehicle_name, jobs, flown, wall_s)?;
     write_report(&study, &args.out)
 }
 
