@@ -3,7 +3,8 @@
 //! figure shows the best of each, and the summary's crash column.
 
 use experiments::figures::{
-    Series, SummaryEntry, best_of_each_family, errors_figure, family_color, path_figure, summary_figure,
+    IntervalMark, IntervalPanel, Series, SummaryEntry, best_of_each_family, errors_figure, family_color,
+    interval_figure, path_figure, summary_figure,
 };
 use flight::trajectory::{Path, TrajectoryConfig};
 use quad_dynamics::state::idx;
@@ -129,6 +130,34 @@ fn the_summary_puts_a_crash_in_its_own_column() {
     // The axis ends near the flights that flew (2e-2), not at the crashed flight's 5 m.
     assert!(numbers(&svg).iter().all(|v| *v < 1.0), "{:?}", numbers(&svg));
     assert!(summary_figure(&[]).is_err());
+}
+
+#[test]
+fn the_interval_summary_marks_rows_that_never_counted() {
+    let names = ["PID (a)".to_string(), "PINN (Adam)".to_string()];
+    let m = |mean, ci95, failed| Some(IntervalMark { mean, ci95, failed, landed: false });
+    let panels = [
+        IntervalPanel {
+            caption: "one".into(),
+            quantity: 0,
+            marks: vec![m(1e-3, 2e-4, false), m(2e-2, 1e-2, true)],
+        },
+        // Nothing counted for the PINN: a cross; the whisker of the PID stays inside the axis.
+        IntervalPanel {
+            caption: "two".into(),
+            quantity: 0,
+            marks: vec![m(3e-3, f64::NAN, false), m(f64::NAN, f64::NAN, true)],
+        },
+    ];
+    let svg = interval_figure("a test figure", "title", &names, 2, &panels).unwrap();
+    assert!(svg.contains("one") && svg.contains("two") && svg.contains("PINN (Adam)"));
+    let adam = family_color("PINN (Adam)", 1);
+    let hex = format!("#{:02X}{:02X}{:02X}", adam.0, adam.1, adam.2);
+    // The PINN's hollow circle (some runs failed), its whisker and its cross: stroked, never filled.
+    assert!(svg.matches(&format!("stroke=\"{hex}\"")).count() >= 4, "{hex}");
+    assert!(!svg.contains(&format!("fill=\"{hex}\"")), "a failed row is never a filled dot");
+    // The axis ends near the largest whisker (3e-2): two decades of room at most, no value from NaN.
+    assert!(numbers(&svg).iter().all(|v| v.is_finite() && *v < 1.0), "{:?}", numbers(&svg));
 }
 
 #[test]

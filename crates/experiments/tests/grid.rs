@@ -169,6 +169,16 @@ fn shards_cover_the_grid_once_and_merge_to_the_whole() {
     assert_eq!(whole_report.csv.lines().count(), report.csv.lines().count());
     assert!(report.figures.iter().any(|f| f.0 == "fig6_errors_tanh_d6_tuned.svg"));
     assert!(report.figures.iter().any(|f| f.0 == "fig4_path.svg"));
+    // The summary first: a panel per network and hyperparameter kind and quantity.
+    let (name, summary) = &report.figures[0];
+    assert_eq!(name, "summary.svg");
+    for caption in [
+        "tanh x6, paper hyperparameters: position MAE (m)",
+        "sigmoid x4, tuned hyperparameters: attitude MAE (rad)",
+    ] {
+        assert!(summary.contains(caption), "{caption}");
+    }
+    assert!(!summary.contains("x5,"), "no 5-layer cell in this grid");
     // A shard missing is reported, not hidden.
     let partial = experiments::grid::report::build(&parts[..2]).unwrap();
     assert!(partial.markdown.contains("missing: run the grid again with --resume"));

@@ -214,7 +214,9 @@ fn write_csv(path: &str, rows: &[Row]) -> Res<()> {
 fn figure(flight: &str, rows: &[Row]) -> Res<String> {
     use plotters::prelude::*;
     let e = |e: DrawingAreaErrorKind<std::io::Error>| format!("drawing the figure: {e:?}");
-    let colors = [RGBColor(0, 0, 0), RGBColor(31, 119, 180), RGBColor(214, 39, 40)];
+    // Black for the measurement, the models in colours no controller has in the project's figures
+    // (experiments::figures: gold and teal are among its colours of series that are no controller).
+    let colors = [RGBColor(0, 0, 0), RGBColor(230, 171, 2), RGBColor(0, 128, 128)];
     let names = ["measured (Vicon)", "identified", "hybrid"];
     let mut svg = String::new();
     {
@@ -236,12 +238,14 @@ fn figure(flight: &str, rows: &[Row]) -> Res<String> {
             let pad = 0.05 * (hi - lo).max(1e-9);
             let (lo, hi) = (lo - pad, hi + pad);
             let t1 = window.last().map_or(t0 + 1.0, |r| r.0);
+            // Room above the data for the key: it hides no line.
+            let key_room = 0.3 * (hi - lo);
             let mut ts = ChartBuilder::on(&panels[axis])
                 .caption(format!("a_{label} over the first 10 s"), ("sans-serif", 16))
                 .margin(10)
                 .x_label_area_size(30)
                 .y_label_area_size(50)
-                .build_cartesian_2d(t0..t1, lo..hi)
+                .build_cartesian_2d(t0..t1, lo..hi + key_room)
                 .map_err(e)?;
             ts.configure_mesh().x_desc("t (s)").y_desc("m/s^2").draw().map_err(e)?;
             for (m, (c, n)) in colors.iter().zip(names).enumerate() {
@@ -254,6 +258,7 @@ fn figure(flight: &str, rows: &[Row]) -> Res<String> {
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], *c));
             }
             ts.configure_series_labels()
+                .position(SeriesLabelPosition::UpperRight)
                 .background_style(WHITE.mix(0.8))
                 .border_style(BLACK)
                 .draw()

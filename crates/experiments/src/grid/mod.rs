@@ -28,6 +28,7 @@
 //! shards that both need one write identical files).
 
 mod config;
+mod figures;
 mod plan;
 mod run;
 

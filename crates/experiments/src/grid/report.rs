@@ -8,18 +8,16 @@
 use std::collections::BTreeMap;
 use std::path::{Path as FsPath, PathBuf};
 
-use control_pid::FlatModel;
-use quad_dynamics::{Trajectory, Vehicle};
+use quad_dynamics::Vehicle;
 use serde::Serialize;
 
 use flight::AXES;
 use flight::config::RunOptimizer;
-use flight::replay::read_trajectory_csv;
 
+use super::figures::{path_figures, summary_figure};
 use super::paper::{PaperRow, SCALES, TABLE_PAIRS, TablePair, paper_rows};
 use super::{Cell, Grid, GridConfig, GridError, Hyper, RunRecord, SweepRecord, Unit, load};
 use crate::bench::Outcome;
-use crate::figures::{Series, errors_figure, path_figure, states_figure};
 use crate::store::write_bytes;
 
 /// Mean and spread of one number over the seeds of a cell.
@@ -41,6 +39,15 @@ impl Stat {
         let var =
             if v.len() > 1 { v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0) } else { 0.0 };
         Some(Self { mean, sd: var.sqrt() })
+    }
+
+    /// Half-width of the 95 % interval of the mean of `n` runs (Student's; NaN below two).
+    pub fn ci95(&self, n: usize) -> f64 {
+        if n < 2 {
+            f64::NAN
+        } else {
+            crate::robust::report::student_t975(n - 1) * self.sd / (n as f64).sqrt()
+        }
     }
 }
 
@@ -67,6 +74,10 @@ pub struct Aggregate {
     pub lrs: Vec<f64>,
     /// `[metric][axis]`: MAE, MSE, ISE of x, y, z, roll, pitch, yaw over the flown runs.
     pub metrics: Option<[[Stat; 6]; 3]>,
+    /// Per run the mean of the x, y, z MAEs, m, over the flown runs.
+    pub position_mae: Option<Stat>,
+    /// Per run the mean of the roll, pitch, yaw MAEs, rad, over the flown runs.
+    pub attitude_mae: Option<Stat>,
     /// Plan position MAE, m, over the flown runs (PINN rows).
     pub plan_position_mae: Option<Stat>,
     /// Training plus flight wall time, s.
@@ -109,6 +120,13 @@ impl Aggregate {
                 })
             })
         });
+        let mean_of = |axes: std::ops::Range<usize>| {
+            let v: Vec<f64> = flown
+                .iter()
+                .map(|(_, m)| m.axes[axes.clone()].iter().map(|a| a.mae).sum::<f64>() / axes.len() as f64)
+                .collect();
+            Stat::of(&v)
+        };
         let plan: Vec<f64> = flown.iter().filter_map(|(r, _)| r.row.plan.map(|p| p.position_mae)).collect();
         let times: Vec<f64> = runs.iter().map(|r| r.row.timing.train_s + r.row.timing.flight_s).collect();
         Self {
@@ -122,6 +140,8 @@ impl Aggregate {
             backed_off_at,
             lrs,
             metrics,
+            position_mae: mean_of(0..3),
+            attitude_mae: mean_of(3..6),
             plan_position_mae: Stat::of(&plan),
             time_s: Stat::of(&times),
         }
@@ -333,7 +353,8 @@ pub fn build(dirs: &[PathBuf]) -> Result<Report, GridError> {
     md += &claims_md(g.hyper.as_slice(), &order, &cells, &baselines, &paper);
     md += &sweeps_md(&sweeps);
 
-    let figures = figures(&cfg, &vehicle, &units, &baselines, &runs, &trajectories)?;
+    let mut figures = vec![("summary.svg".to_string(), summary_figure(&cfg, &order, &cells, &baselines)?)];
+    figures.extend(path_figures(&cfg, &vehicle, &units, &baselines, &runs, &trajectories)?);
     md += "\n## Figures\n\n";
     for (name, _) in &figures {
         md += &format!("- {name}\n");
@@ -348,82 +369,6 @@ pub fn build(dirs: &[PathBuf]) -> Result<Report, GridError> {
         "sweeps": sweeps.values().collect::<Vec<_>>(),
     });
     Ok(Report { markdown: md, csv, json, figures })
-}
-
-/// Figures 6-9 (every model's errors in the cells of each table pair and hyperparameter kind) and
-/// Figures 4 and 5 (the best PID-type and the best PINN flight), from the first seed's
-/// trajectories; each file is read once.
-fn figures(
-    cfg: &GridConfig,
-    vehicle: &Vehicle,
-    units: &[Unit],
-    baselines: &[Aggregate],
-    runs: &BTreeMap<String, RunRecord>,
-    trajectories: &BTreeMap<String, PathBuf>,
-) -> Result<Vec<(String, String)>, GridError> {
-    let path = flight::trajectory::Path::new(&cfg.trajectory).map_err(flight::RunError::from)?;
-    let model = FlatModel::of(vehicle);
-    let load = |id: &str| -> Result<Option<Trajectory>, GridError> {
-        let Some(f) = trajectories.get(id) else { return Ok(None) };
-        let text = std::fs::read_to_string(f)?;
-        read_trajectory_csv(&text, &f.display().to_string())
-            .map(Some)
-            .map_err(|e| GridError::Corrupt { file: f.clone(), message: e.to_string() })
-    };
-    let xy = |m: Option<flight::Metrics>| m.map_or(f64::INFINITY, |m| m.axes[0].mae + m.axes[1].mae);
-    // The baselines' flights: (model, x + y MAE, trajectory).
-    let mut base = Vec::new();
-    for (u, agg) in units.iter().filter(|u| matches!(u, Unit::Baseline(_))).zip(baselines) {
-        if let Some(t) = load(&u.id())? {
-            let mae = agg.metrics.map_or(f64::INFINITY, |m| m[0][0].mean + m[0][1].mean);
-            base.push((agg.model.clone(), mae, t));
-        }
-    }
-    let best_base = base.iter().min_by(|a, b| a.1.total_cmp(&b.1));
-    let mut figures = Vec::new();
-    let mut best_pinn: Option<(f64, String, Trajectory)> = None;
-    for &hyper in &cfg.grid.hyper {
-        for (k, pair) in TABLE_PAIRS.iter().enumerate() {
-            let mut pinns = Vec::new();
-            for &optimizer in &cfg.grid.optimizers {
-                let cell =
-                    Cell { activation: pair.activation.name().into(), depth: pair.depth, optimizer, hyper };
-                let id = Unit::Pinn { cell, seed: cfg.run.seed }.id();
-                if let Some(t) = load(&id)? {
-                    pinns.push((optimizer, xy(runs[&id].row.metrics), t));
-                }
-            }
-            if pinns.is_empty() {
-                continue;
-            }
-            let names: Vec<String> = pinns.iter().map(|p| format!("PINN ({})", p.0.label())).collect();
-            // The best baseline beside the table's PINNs: at most six series a panel.
-            let series: Vec<Series> = best_base
-                .iter()
-                .map(|(n, _, t)| Series::new(n, t))
-                .chain(pinns.iter().zip(&names).map(|((_, _, t), n)| Series::new(n, t)))
-                .collect();
-            let name = format!(
-                "fig{}_errors_{}_d{}_{}.svg",
-                6 + k,
-                pair.activation.name(),
-                pair.depth,
-                hyper.name()
-            );
-            figures.push((name, errors_figure(&path, &model, &series)?));
-            for (optimizer, mae, t) in pinns {
-                if best_pinn.as_ref().is_none_or(|b| mae < b.0) {
-                    best_pinn = Some((mae, format!("PINN ({}), {}", optimizer.label(), hyper.name()), t));
-                }
-            }
-        }
-    }
-    if let (Some((name, _, bt)), Some((_, pname, pt))) = (best_base, &best_pinn) {
-        let series = [Series::new(name, bt), Series::new(pname, pt)];
-        figures.push(("fig4_path.svg".into(), path_figure(&path, &series)?));
-        figures.push(("fig5_states.svg".into(), states_figure(&path, &model, &series)?));
-    }
-    Ok(figures)
 }
 
 fn paper_row<'a>(paper: &'a [PaperRow], table: u8, model: &str) -> Option<&'a PaperRow> {

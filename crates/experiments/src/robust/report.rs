@@ -10,7 +10,7 @@ use plotters::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::{ControllerId, FlightOutcome, FlightRecord, PinnRecord, Study};
-use crate::figures::FigureError;
+use crate::figures::{FigureError, IntervalMark, IntervalPanel, interval_figure};
 
 /// The mean of a sample and the half-width of its 95 % confidence interval.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
@@ -293,105 +293,35 @@ impl Report {
     /// seeds crashed); a controller none of whose flights did is a cross at the right edge if
     /// some crashed and a triangle if the failsafe landed some.
     pub fn summary_figure(&self) -> Result<String, FigureError> {
-        let e = |m: &dyn std::fmt::Debug| FigureError {
-            figure: "the study's summary figure",
-            message: format!("{m:?}"),
-        };
-        let cols = 4usize;
-        let rows = self.conditions.len().div_ceil(cols).max(1);
-        let n_ctl = self.controllers.len().max(1) as i32;
-        let panel_h = 60 + 16 * self.controllers.len() as u32;
-        let (lo, hi) = self
-            .cells
+        let panels: Vec<IntervalPanel> = self
+            .conditions
             .iter()
-            .filter(|c| c.position_mae_m.n > 0 && c.position_mae_m.mean > 0.0)
-            .flat_map(|c| {
-                let s = c.position_mae_m;
-                let h = if s.ci95.is_finite() { s.ci95 } else { 0.0 };
-                [(s.mean - h).max(s.mean * 0.5), s.mean + h]
+            .map(|cond| IntervalPanel {
+                caption: cond.clone(),
+                quantity: 0,
+                marks: self
+                    .controllers
+                    .iter()
+                    .map(|ctl| {
+                        let c = self.cells.iter().find(|c| &c.condition == cond && &c.controller == ctl)?;
+                        let s = c.position_mae_m;
+                        Some(IntervalMark {
+                            mean: if s.n == 0 { f64::NAN } else { s.mean },
+                            ci95: s.ci95,
+                            failed: c.crashed > 0,
+                            landed: c.landed + c.failsafe_airborne > 0,
+                        })
+                    })
+                    .collect(),
             })
-            .filter(|v| v.is_finite() && *v > 0.0)
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
-        let (lo, hi) = if lo.is_finite() { (lo / 2.0, hi * 2.0) } else { (1e-6, 1.0) };
-        let top = hi * 4.0;
-        let mut svg = String::new();
-        {
-            let root =
-                SVGBackend::with_string(&mut svg, (1600, 40 + panel_h * rows as u32)).into_drawing_area();
-            root.fill(&WHITE).map_err(|x| e(&x))?;
-            let root = root
-                .titled(
-                    "position MAE (m) per condition: mean over the flights that tracked to the end, 95 % interval; hollow: some seeds crashed; a cross: none tracked, some crashed; a triangle: the failsafe landed some",
-                    ("sans-serif", 16),
-                )
-                .map_err(|x| e(&x))?;
-            let panels = root.split_evenly((rows, cols));
-            for (panel, cond) in panels.iter().zip(&self.conditions) {
-                let mut chart = ChartBuilder::on(panel)
-                    .caption(cond, ("sans-serif", 14))
-                    .margin(6)
-                    .margin_right(16)
-                    .x_label_area_size(22)
-                    .y_label_area_size(120)
-                    .build_cartesian_2d((lo..top).log_scale(), (0..n_ctl - 1).into_segmented())
-                    .map_err(|x| e(&x))?;
-                let names = &self.controllers;
-                let label = |v: &SegmentValue<i32>| match v {
-                    // The first controller at the top, as in the tables.
-                    SegmentValue::CenterOf(i) => {
-                        names.get((n_ctl - 1 - *i) as usize).cloned().unwrap_or_default()
-                    }
-                    _ => String::new(),
-                };
-                chart
-                    .configure_mesh()
-                    .y_labels(names.len())
-                    .y_label_formatter(&label)
-                    .y_label_style(("sans-serif", 10))
-                    .x_labels(4)
-                    .x_label_formatter(&|x| if *x > hi * 1.01 { String::new() } else { format!("{x:.0e}") })
-                    .x_label_style(("sans-serif", 10))
-                    .draw()
-                    .map_err(|x| e(&x))?;
-                for (row, ctl) in names.iter().enumerate() {
-                    let Some(c) = self.cells.iter().find(|c| &c.condition == cond && &c.controller == ctl)
-                    else {
-                        continue;
-                    };
-                    let color = crate::figures::family_color(ctl, row);
-                    let y = SegmentValue::CenterOf(n_ctl - 1 - row as i32);
-                    let s = c.position_mae_m;
-                    if s.n == 0 || s.mean <= 0.0 || !s.mean.is_finite() {
-                        // No flight tracked to the end: crashes a cross, failsafe landings a
-                        // triangle (both when some of each).
-                        if c.crashed > 0 {
-                            let cross = Cross::new((hi * 2.0, y.clone()), 5, color.stroke_width(2));
-                            chart.draw_series(std::iter::once(cross)).map_err(|x| e(&x))?;
-                        }
-                        if c.landed + c.failsafe_airborne > 0 {
-                            let landed = TriangleMarker::new((hi * 1.2, y), 5, color.stroke_width(2));
-                            chart.draw_series(std::iter::once(landed)).map_err(|x| e(&x))?;
-                        }
-                        continue;
-                    }
-                    if s.ci95.is_finite() && s.ci95 > 0.0 {
-                        let (a, b) = ((s.mean - s.ci95).max(s.mean * 0.5), s.mean + s.ci95);
-                        chart
-                            .draw_series(std::iter::once(PathElement::new(
-                                vec![(a, y.clone()), (b, y.clone())],
-                                color.stroke_width(2),
-                            )))
-                            .map_err(|x| e(&x))?;
-                    }
-                    let style = if c.crashed > 0 { color.stroke_width(2) } else { color.filled() };
-                    chart
-                        .draw_series(std::iter::once(Circle::new((s.mean, y), 4, style)))
-                        .map_err(|x| e(&x))?;
-                }
-            }
-            root.present().map_err(|x| e(&x))?;
-        }
-        Ok(svg)
+            .collect();
+        interval_figure(
+            "the study's summary figure",
+            "position MAE (m) per condition: mean over the flights that tracked to the end, 95 % interval; hollow: some seeds crashed; a cross: none tracked, some crashed; a triangle: the failsafe landed some",
+            &self.controllers,
+            4,
+            &panels,
+        )
     }
 
     /// The figure of one sweep: position and attitude MAE against the swept value, one line per
