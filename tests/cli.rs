@@ -654,3 +654,25 @@ path = {{ kind = "circle", radius_m = 1.5, altitude_m = 1.4, period_s = 5.0, lap
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn fly_flies_a_policy_file_and_refuses_one_of_another_tick() {
+    let dir = scratch("policy");
+    let zeros = format!("[{}]", vec!["0.0"; 16].join(", "));
+    let text = |dt: &str| {
+        format!(
+            "format = \"quadpinn-policy\"\nversion = 1\nactivation = \"tanh\"\ndt_s = {dt}\nnormalize_obs = true\naction = \"rotor_speeds\"\n[[layer]]\nweight = [{zeros}, {zeros}, {zeros}, {zeros}]\nbias = [0.0, 0.0, 0.0, 0.0]\n"
+        )
+    };
+    let file = dir.join("hover.toml");
+    std::fs::write(&file, text("0.01")).unwrap();
+    // A policy of zeros commands hover speeds: it holds the start while the star moves on.
+    let o = quadpinn(&["fly", "--policy", file.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.contains("| x |") && stderr(&o).contains("policy ("), "{out}");
+    std::fs::write(&file, text("0.0075")).unwrap();
+    expect_error(&["fly", "--policy", file.to_str().unwrap()], &["whole number", "--tick-hz"]);
+    std::fs::write(&file, text("0.01").replace("version = 1", "version = 3")).unwrap();
+    expect_error(&["fly", "--policy", file.to_str().unwrap()], &["version", "policy file"]);
+}

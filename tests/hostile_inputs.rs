@@ -266,6 +266,14 @@ fn readers() -> Vec<Reader> {
             parse: Box::new(|t| sysid::FlightModel::from_json(t).map(|_| ()).map_err(|e| e.to_string())),
         },
         Reader {
+            name: "policy file",
+            samples: vec![("a small policy (16 -> 2 -> 4, tanh)".to_string(), policy_sample())],
+            numbers_are_values: true,
+            parse: Box::new(|t| {
+                flight::rl::policy::Policy::from_toml(t).map(|_| ()).map_err(|e| e.to_string())
+            }),
+        },
+        Reader {
             name: "flight log",
             samples: sample(&[
                 "crates/flightlog/tests/data/nanobench_B2_circle_medium_rep1_lines176-745.csv",
@@ -279,6 +287,23 @@ fn readers() -> Vec<Reader> {
             }),
         },
     ]
+}
+
+/// A policy file (`flight::rl::policy`) of two layers with distinct numbers.
+fn policy_sample() -> String {
+    let row = |r: usize, n: usize| {
+        let v: Vec<String> = (0..n).map(|c| format!("{:.3}", 0.01 * (r * n + c) as f64 - 0.2)).collect();
+        format!("[{}]", v.join(", "))
+    };
+    let w1: Vec<String> = (0..2).map(|r| row(r, 16)).collect();
+    let w2: Vec<String> = (0..4).map(|r| row(r, 2)).collect();
+    let text = format!(
+        "format = \"quadpinn-policy\"\nversion = 1\nactivation = \"tanh\"\ndt_s = 0.01\nnormalize_obs = true\naction = \"rotor_speeds\"\n\n[[layer]]\nweight = [{}]\nbias = [0.5, -0.25]\n\n[[layer]]\nweight = [{}]\nbias = [0.1, 0.2, 0.3, 0.4]\n",
+        w1.join(", "),
+        w2.join(", ")
+    );
+    flight::rl::policy::Policy::from_toml(&text).expect("the sample is a valid policy file");
+    text
 }
 
 /// A model file (`sysid::plant`) with every part: the identified vehicle, the translation, the

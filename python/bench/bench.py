@@ -1,11 +1,13 @@
 """Speed of the quadpinn plant from Python, beside the same plant in pure Python and NumPy
 (numpy_plant.py, checked against the Rust plant first) and beside RotorPy (an installable Python
-quadrotor simulator, when it is installed: pip install rotorpy), in one run.
+quadrotor simulator, when it is installed: pip install rotorpy), and the Gymnasium environments
+(one quadpinn/Hover-v0 through gym.make, the vector environment), in one run.
 
     python python/bench/bench.py [--quick] [--threads 2] [--batch 4096]
 
 A "step" is one tick of `dt` with the rotor commands held; a "vehicle-step" one vehicle advanced by
-one tick. RK4 with 1 ms sub-steps everywhere (RotorPy: its own scipy solve_ivp, RK45 by default).
+one tick. RK4 with 1 ms sub-steps everywhere (RotorPy: its own scipy solve_ivp, RK45 by default)
+but in the row of the vector environment with `substep_s = dt` (one RK4 step per 10 ms tick).
 Prints a Markdown table with the ratios to the pure-Python loop.
 """
 
@@ -151,15 +153,17 @@ def main():
     if have_rotorpy:
         rows.append(("RotorPy Multirotor.step (scipy RK45), 1 vehicle", "1 ms", rotorpy(1e-3), "vehicle-steps/s"))
         rows.append(("RotorPy Multirotor.step (scipy RK45), 1 vehicle", "5 ms", rotorpy(5e-3), "steps/s"))
-    rows.append(("quadpinn Sim.step from Python, 1 vehicle", "1 ms", single_rust(1e-3), "steps/s"))
+    single = single_rust(1e-3)
+    rows.append(("quadpinn Sim.step from Python, 1 vehicle", "1 ms", single, "steps/s"))
     rows.append(("quadpinn Sim.step from Python, 1 vehicle", "5 ms (5 RK4)", single_rust(5e-3), "steps/s"))
     rows.append((f"quadpinn BatchSim, {args.batch} vehicles, 1 thread", "1 ms", batch_rust(args.batch, 1), "vehicle-steps/s"))
-    rows.append(
-        (f"quadpinn BatchSim, {args.batch} vehicles, {args.threads} threads", "1 ms", batch_rust(args.batch, args.threads), "vehicle-steps/s")
-    )
+    batch = batch_rust(args.batch, args.threads)
+    rows.append((f"quadpinn BatchSim, {args.batch} vehicles, {args.threads} threads", "1 ms", batch, "vehicle-steps/s"))
     rows.append(
         (f"quadpinn BatchSim, 64 vehicles, {args.threads} threads", "1 ms", batch_rust(64, args.threads, steps=2000), "vehicle-steps/s")
     )
+    envs = env_rows(args, min_s)
+    rows.extend(envs[1:])
 
     print(f"Python {platform.python_version()}, {os.cpu_count()} logical CPUs, NumPy {np.__version__}, quadpinn {q.__version__}")
     print(f"Python plants checked against the Rust plant: largest state difference {err:.1e} after 1 s")
@@ -170,13 +174,66 @@ def main():
     print("| --- | --- | ---: | ---: | --- | ---: |")
     for name, tick, (rate, cpu), unit in rows:
         print(f"| {name} | {tick} | {rate:,.0f} | {cpu:,.0f} | {unit} | {rate / ref[0]:,.1f}x |")
-    single, batch = rows[-5][2][0], rows[-2][2][0]
     print()
-    print(f"- single-vehicle Sim.step (1 ms) >= 100,000 steps/s: {single:,.0f} ({'met' if single >= 1e5 else 'MISSED'})")
+    print(f"- single-vehicle Sim.step (1 ms) >= 100,000 steps/s: {single[0]:,.0f} ({'met' if single[0] >= 1e5 else 'MISSED'})")
     print(
-        f"- batched, {args.threads} threads (1 ms) >= 5,000,000 vehicle-steps/s: {batch:,.0f} "
-        f"({'met' if batch >= 5e6 else 'MISSED'}; per CPU second {rows[-2][2][1]:,.0f})"
+        f"- batched, {args.threads} threads (1 ms) >= 5,000,000 vehicle-steps/s: {batch[0]:,.0f} "
+        f"({'met' if batch[0] >= 5e6 else 'MISSED'}; per CPU second {batch[1]:,.0f})"
     )
+    hover, vec_default, vec_one = envs[0]
+    print(f"- quadpinn/Hover-v0 through gym.make, random actions, >= 100,000 env steps/s: {hover:,.0f} "
+          f"({'met' if hover >= 1e5 else 'MISSED'})")
+    print(f"- QuadVectorEnv of {args.batch}, {args.threads} threads, >= 5,000,000 vehicle-steps/s: "
+          f"{vec_default:,.0f} at the default 1 ms sub-steps, {vec_one:,.0f} with substep_s = dt "
+          f"({'met' if max(vec_default, vec_one) >= 5e6 else 'MISSED'})")
+
+
+def env_rows(args, min_s):
+    """The Gymnasium environments: one Hover-v0 through gym.make (its wrappers included) with
+    random actions drawn beforehand and with ``action_space.sample()`` per step, and the vector
+    environment at the default sub-steps and with one RK4 step per tick. Returns the goal rates
+    (Hover-v0, vector default, vector one RK4) and the table rows."""
+    import gymnasium as gym
+
+    import quadpinn.envs as qe
+
+    def single(sample):
+        env = gym.make("quadpinn/Hover-v0")
+        env.reset(seed=0)
+        env.action_space.seed(0)
+        acts = np.random.default_rng(0).uniform(-0.05, 0.05, (10_000, 4)).astype(np.float32)
+
+        def run():
+            for i in range(10_000):
+                a = env.action_space.sample() * 0.05 if sample else acts[i]
+                _, _, term, trunc, _ = env.step(a)
+                if term or trunc:
+                    env.reset()
+            return 10_000
+
+        return timed(run, min_s)
+
+    def vector(substep_s):
+        env = qe.QuadVectorEnv(num_envs=args.batch, threads=args.threads, substep_s=substep_s)
+        env.reset(seed=0)
+        a = np.random.default_rng(0).uniform(-0.05, 0.05, (args.batch, 4)).astype(np.float32)
+
+        def run():
+            for _ in range(10):
+                env.step(a)
+            return 10 * args.batch
+
+        return timed(run, min_s)
+
+    hover, sampled = single(False), single(True)
+    vec_default, vec_one = vector(1e-3), vector(0.01)
+    rows = [
+        ("quadpinn/Hover-v0 (gym.make), random actions drawn beforehand", "10 ms (10 RK4)", hover, "env steps/s"),
+        ("quadpinn/Hover-v0 (gym.make), action_space.sample() each step", "10 ms (10 RK4)", sampled, "env steps/s"),
+        (f"QuadVectorEnv, {args.batch} vehicles, {args.threads} threads", "10 ms (10 RK4)", vec_default, "vehicle-steps/s"),
+        (f"QuadVectorEnv, {args.batch} vehicles, {args.threads} threads, substep_s = dt", "10 ms (1 RK4)", vec_one, "vehicle-steps/s"),
+    ]
+    return [(hover[0], vec_default[0], vec_one[0])] + rows
 
 
 if __name__ == "__main__":

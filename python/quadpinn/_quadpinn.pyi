@@ -13,6 +13,8 @@ StrPath = Union[str, "PathLike[str]"]
 __version__: str
 #: Length of the plant state (20).
 STATE_DIM: int
+#: flight::rl's constants: OBS_DIM, OBS_SCALE, OBS_CLIP, CRASH_PENALTY (quadpinn.envs re-exports them).
+RL_TASK: dict[str, Any]
 #: Columns of a reference array (ExperimentConfig.reference_array).
 REFERENCE_FIELDS: list[str]
 #: Channels of a PINN plan (PinnPlan.sample).
@@ -159,6 +161,45 @@ class BatchSim:
     def dt(self) -> float: ...
     @property
     def threads(self) -> int: ...
+
+class EnvCore:
+    """The vehicles of a Gymnasium environment's task (flight::rl; quadpinn.envs wraps it):
+    stepped, observed and scored in Rust, on the calling thread below 128 vehicles, else on a
+    rayon pool with the GIL released."""
+
+    def __init__(
+        self,
+        reference: FloatArray,
+        vehicle: Optional[Vehicle] = None,
+        n: int = 1,
+        dt: float = 0.01,
+        substep_s: float = 1e-3,
+        action: str = "rotor_speeds",
+        max_tilt_deg: float = 90.0,
+        max_error_m: float = 5.0,
+        normalize_obs: bool = False,
+        wind: Optional[Mapping[str, Any]] = None,
+        seed: int = 0,
+        wind_duration_s: float = 60.0,
+        threads: Optional[int] = None,
+    ) -> None:
+        """`reference`: float64 (steps + 1, 7), per tick position, velocity, yaw."""
+    def __len__(self) -> int: ...
+    def reset(self, states: FloatArray, env_ids: Sequence[int]) -> None:
+        """Restarts the vehicles env_ids from states (len(env_ids), 20) at t = 0."""
+    def step(self, actions: FloatArray) -> tuple[npt.NDArray[np.float32], FloatArray, npt.NDArray[np.bool_], npt.NDArray[np.bool_]]:
+        """One tick of every vehicle (actions float64 (B, 4)): observations, rewards, terminated, truncated."""
+    def step_one(self, action: Any) -> tuple[npt.NDArray[np.float32], float, bool, bool, dict[str, Any]]:
+        """One tick of vehicle 0: Gymnasium's 5-tuple."""
+    def obs(self) -> npt.NDArray[np.float32]: ...
+    def info(self, i: int) -> dict[str, Any]: ...
+    def infos(self) -> dict[str, Any]: ...
+    @property
+    def states(self) -> FloatArray: ...
+    @property
+    def k(self) -> npt.NDArray[np.uint64]: ...
+    @property
+    def steps(self) -> int: ...
 
 class ExperimentConfig:
     """An experiment config (trajectory, rates, [run], [conditions]); star() is the default."""

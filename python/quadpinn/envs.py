@@ -33,6 +33,18 @@ position offset uniform in ``+-init_noise`` m per axis, velocity ``+-init_noise 
 and pitch ``+-init_noise / 5`` rad, rotors at hover speed; ``init_noise=0`` starts exactly at
 the reference. ``reset(seed=s)`` seeds the draw (Gymnasium's ``np_random``); the vector env's
 vehicle ``i`` draws from seed ``s + i``, the same numbers as a single env reset with ``s + i``.
+
+Realism (flight::rl, docs/python.md), each episode drawing its own from the same generator:
+
+* ``wind``: a ``[conditions.wind]`` dict (``{"kind": "dryden", "severity": "light"}``), a
+  realisation of its own per episode and vehicle;
+* ``randomize``: ``{"mass": 0.2, "inertia": 0.2, "thrust": 0.1, "motor_time": 0.5}``, each
+  factor drawn uniformly in ``[1 - r, 1 + r]`` per episode (the actions and observations keep the
+  nominal vehicle's scales);
+* ``latency_s``: a whole number of ticks between an action and the tick it commands.
+
+The stepping is Rust's (flight::rl through quadpinn.EnvCore): a single environment on the
+calling thread, a vector environment of 128 vehicles or more on a rayon pool.
 """
 
 from __future__ import annotations
@@ -50,31 +62,27 @@ try:
 except ImportError as e:  # pragma: no cover
     raise ImportError("quadpinn.envs needs gymnasium: pip install 'quadpinn[gym]'") from e
 
-from ._quadpinn import BatchSim, ExperimentConfig, Vehicle
+from ._quadpinn import RL_TASK as _rl
+from ._quadpinn import EnvCore, ExperimentConfig, Vehicle
 
 __all__ = ["QuadEnv", "QuadVectorEnv", "register_envs", "OBS_DIM", "ACTIONS", "FRAME", "OBS_SCALE", "OBS_CLIP"]
 
-#: Length of an observation.
-OBS_DIM = 16
+#: Length of an observation (flight::rl::OBS_DIM).
+OBS_DIM = _rl["OBS_DIM"]
 #: The action modes.
 ACTIONS = ("rotor_speeds", "wrench")
-#: Penalty added on the step that crashes.
-CRASH_PENALTY = 10.0
+#: Penalty added on the step that crashes (flight::rl::CRASH_PENALTY).
+CRASH_PENALTY = _rl["CRASH_PENALTY"]
 #: With ``normalize_obs=True`` each observation is divided by these scales (position error 1 m,
 #: velocity error 2 m/s, roll and pitch 0.5 rad, yaw error pi rad, body rates 5 rad/s, rotors 1:
-#: already normalised) and clipped to +-OBS_CLIP.
-OBS_SCALE = np.array([1.0, 1.0, 1.0, 2.0, 2.0, 2.0, 0.5, 0.5, np.pi, 5.0, 5.0, 5.0, 1.0, 1.0, 1.0, 1.0])
+#: already normalised) and clipped to +-OBS_CLIP (flight::rl::OBS_SCALE, OBS_CLIP).
+OBS_SCALE = np.array(_rl["OBS_SCALE"])
 #: The bound of a normalised observation.
-OBS_CLIP = 10.0
-
-
-def _wrap(a: np.ndarray) -> np.ndarray:
-    """Angles wrapped to (-pi, pi]."""
-    return np.pi - np.mod(np.pi - a, 2.0 * np.pi)
+OBS_CLIP = _rl["OBS_CLIP"]
 
 
 class _Batch:
-    """B vehicles of one task on one BatchSim: resets, actions, observations, rewards, ends."""
+    """B vehicles of one task on one EnvCore (flight::rl): the reference, the start draws, resets."""
 
     def __init__(
         self,
@@ -93,6 +101,8 @@ class _Batch:
         wind: Optional[dict],
         threads: Optional[int],
         normalize_obs: bool = False,
+        randomize: Optional[dict] = None,
+        latency_s: float = 0.0,
     ) -> None:
         if task not in ("hover", "track"):
             raise ValueError(f"`task` = {task!r} is invalid: expected 'hover' or 'track'")
@@ -101,18 +111,7 @@ class _Batch:
         if not (np.isfinite(init_noise) and init_noise >= 0.0):
             raise ValueError(f"`init_noise` = {init_noise} is invalid: expected a finite number >= 0")
         self.vehicle = vehicle if vehicle is not None else Vehicle.paper()
-        self.sim = BatchSim(self.vehicle, n, dt=dt, substep_s=substep_s, wind=wind, threads=threads)
         self.n, self.dt, self.action, self.init_noise = n, dt, action, float(init_noise)
-        self.max_tilt = np.deg2rad(max_tilt_deg)
-        self.max_error_m = float(max_error_m)
-        v = self.vehicle
-        self.hover = v.hover_speed
-        self.dw = min(v.speed_max - self.hover, self.hover - v.speed_min)
-        mg = v.mass_kg * v.gravity
-        self.mg = mg
-        self.torque_scale = np.array(
-            [0.125 * v.motor_offset_m * mg, 0.125 * v.motor_offset_m * mg, 0.125 * v.drag_torque_coeff / v.thrust_coeff * mg]
-        )
         if task == "hover":
             tgt = np.asarray(target if target is not None else (0.0, 0.0, 1.5), dtype=np.float64)
             if tgt.shape != (3,) or not np.all(np.isfinite(tgt)):
@@ -131,15 +130,29 @@ class _Batch:
         if steps < 1:
             raise ValueError(f"the episode ({duration} s) must last at least one step of {dt} s")
         self.steps = steps
-        self.k = np.zeros(n, dtype=np.int64)
-        self.states = self.sim.states
-        self.last_action = np.zeros((n, 4))
-        self.reason = np.full(n, "", dtype=object)
+        # The vehicles, their step, observation, reward and ends: Rust (flight::rl), on this
+        # thread for a few vehicles, on a pool of `threads` for many.
+        reference = np.column_stack([self.ref_p, self.ref_v, self.ref_yaw])
+        self.core = EnvCore(reference, self.vehicle, n, dt=dt, substep_s=substep_s, action=action,
+                            max_tilt_deg=max_tilt_deg, max_error_m=max_error_m,
+                            normalize_obs=bool(normalize_obs), wind=wind, randomize=randomize,
+                            latency_s=float(latency_s), threads=threads)
         self.normalize_obs = bool(normalize_obs)
+        self.per_episode_draws = wind is not None or bool(randomize)
 
-    def start_states(self, rngs: list) -> np.ndarray:
-        """Start states of len(rngs) vehicles, one draw each from its generator."""
+    @property
+    def states(self) -> np.ndarray:
+        return self.core.states
+
+    @property
+    def k(self) -> np.ndarray:
+        return self.core.k
+
+    def start_states(self, rngs: list):
+        """Start states of len(rngs) vehicles and the seeds of their episodes (wind realisation,
+        randomised vehicle), one draw each from its generator."""
         x = np.empty((len(rngs), 20))
+        seeds = []
         base = self.vehicle.hover_state(tuple(self.ref_p[0]))
         s = self.init_noise
         for i, rng in enumerate(rngs):
@@ -149,97 +162,26 @@ class _Batch:
             x[i, 3:6] = self.ref_v[0] + 0.5 * s * u[3:6]
             x[i, 6:8] = 0.2 * s * u[6:8]
             x[i, 8] = self.ref_yaw[0]
-        return x
+            # Drawn only when something is random per episode: without wind or randomisation the
+            # generator gives the starts it gave before these options existed.
+            seeds.append(int(rng.integers(0, 2**63)) if self.per_episode_draws else 0)
+        return x, seeds
 
     def reset(self, ids: np.ndarray, rngs: list) -> None:
-        self.sim.reset(self.start_states(rngs), env_ids=[int(i) for i in ids])
-        self.states = self.sim.states
-        self.k[ids] = 0
-        self.last_action[ids] = 0.0
-        self.reason[ids] = ""
-
-    def commands(self, a: np.ndarray) -> np.ndarray:
-        if self.action == "rotor_speeds":
-            return self.hover + self.dw * a
-        wrench = np.empty_like(a)
-        wrench[:, 0] = self.mg * (1.0 + a[:, 0])
-        wrench[:, 1:] = a[:, 1:] * self.torque_scale
-        return self.vehicle.mix(wrench)
+        x, seeds = self.start_states(rngs)
+        self.core.reset(x, [int(i) for i in ids], seeds)
 
     def obs(self) -> np.ndarray:
-        x, k = self.states, np.minimum(self.k, self.steps)
-        o = np.empty((self.n, OBS_DIM))
-        o[:, 0:3] = x[:, 0:3] - self.ref_p[k]
-        o[:, 3:6] = x[:, 3:6] - self.ref_v[k]
-        o[:, 6:8] = x[:, 6:8]
-        o[:, 8] = _wrap(x[:, 8] - self.ref_yaw[k])
-        o[:, 9:12] = x[:, 9:12]
-        o[:, 12:16] = (x[:, 12:16] - self.hover) / self.dw
-        # A vehicle whose state stopped being finite reports zeros (it is terminated).
-        o[~np.isfinite(o)] = 0.0
-        if self.normalize_obs:
-            o = np.clip(o / OBS_SCALE, -OBS_CLIP, OBS_CLIP)
-        return o.astype(np.float32)
+        return self.core.obs()
 
     def step(self, actions: np.ndarray):
-        a = np.clip(np.asarray(actions, dtype=np.float64).reshape(self.n, 4), -1.0, 1.0)
-        if not np.all(np.isfinite(a)):
-            raise ValueError("the actions must be finite")
-        self.last_action = a
-        self.states = self.sim.step(np.ascontiguousarray(self.commands(a)))
-        self.k += 1
-        x, k = self.states, np.minimum(self.k, self.steps)
-        failed = self.sim.failed | ~np.all(np.isfinite(x), axis=1)
-        ep = np.linalg.norm(x[:, 0:3] - self.ref_p[k], axis=1)
-        ev = np.linalg.norm(x[:, 3:6] - self.ref_v[k], axis=1)
-        w = np.linalg.norm(x[:, 9:12], axis=1)
-        with np.errstate(invalid="ignore"):
-            crashed = (
-                failed
-                | (x[:, 2] < 0.0)
-                | (np.abs(x[:, 6]) > self.max_tilt)
-                | (np.abs(x[:, 7]) > self.max_tilt)
-                | (np.max(np.abs(x[:, 0:3] - self.ref_p[k]), axis=1) > self.max_error_m)
-            )
-            reward = (
-                1.0
-                - 0.5 * np.minimum(ep, 1.0)
-                - 0.2 * np.minimum(ev / 2.0, 1.0)
-                - 0.1 * np.minimum(w / 5.0, 1.0)
-                - 0.05 * np.sum(a * a, axis=1) / 4.0
-            )
-        # The crash's step earns only the penalty.
-        reward = np.where(crashed | failed, 0.0, reward) - CRASH_PENALTY * crashed
-        self.reason = np.where(
-            failed,
-            "non_finite",
-            np.where(
-                x[:, 2] < 0.0,
-                "ground",
-                np.where(
-                    (np.abs(x[:, 6]) > self.max_tilt) | (np.abs(x[:, 7]) > self.max_tilt),
-                    "tilt",
-                    np.where(crashed, "error", ""),
-                ),
-            ),
-        )
-        truncated = (self.k >= self.steps) & ~crashed
-        return self.obs(), reward, crashed, truncated
-
+        # Rust checks that every action is finite (a ValueError naming the first that is not).
+        a = np.ascontiguousarray(np.asarray(actions, dtype=np.float64).reshape(self.n, 4))
+        return self.core.step(a)
 
     def info(self, i: int) -> dict:
         """What a vehicle's ``info`` holds (see the module docstring)."""
-        k = min(int(self.k[i]), self.steps)
-        x = self.states[i]
-        err = x[0:3] - self.ref_p[k]
-        return {
-            "t": float(self.k[i] * self.dt),
-            "state": x.copy(),
-            "position_error_m": float(np.linalg.norm(err)) if np.all(np.isfinite(err)) else float("inf"),
-            "crash_reason": str(self.reason[i]) or None,
-            "reference": {"position_m": self.ref_p[k].copy(), "velocity_m_s": self.ref_v[k].copy(),
-                          "yaw_rad": float(self.ref_yaw[k])},
-        }
+        return self.core.info(i)
 
 
 def _spaces(normalize_obs: bool = False):
@@ -333,6 +275,8 @@ class QuadEnv(gym.Env):
         wind: Optional[dict] = None,
         render_mode: Optional[str] = None,
         normalize_obs: bool = False,
+        randomize: Optional[dict] = None,
+        latency_s: float = 0.0,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
@@ -340,7 +284,7 @@ class QuadEnv(gym.Env):
             )
         self.render_mode = render_mode
         self._b = _Batch(1, task, vehicle, config, dt, substep_s, action, target, episode_s, init_noise,
-                         max_tilt_deg, max_error_m, wind, None, normalize_obs)
+                         max_tilt_deg, max_error_m, wind, None, normalize_obs, randomize, latency_s)
         self.observation_space, self.action_space = _spaces(normalize_obs)
         self.task = task
         self._renderer = _Renderer(self._b.ref_p, self._b.vehicle.motor_offset_m)
@@ -358,11 +302,11 @@ class QuadEnv(gym.Env):
     def step(self, action):
         if self._ended:
             raise RuntimeError("the episode has ended (terminated or truncated): call reset() first")
-        obs, reward, term, trunc = self._b.step(np.asarray(action).reshape(1, 4))
-        self._ended = bool(term[0] or trunc[0])
+        out = self._b.core.step_one(action)
+        self._ended = out[2] or out[3]
         if self.render_mode == "human":
             self.render()
-        return obs[0], float(reward[0]), bool(term[0]), bool(trunc[0]), self._b.info(0)
+        return out
 
     def render(self):
         """The current frame (``rgb_array``), or shown in a window (``human``); None without a mode."""
@@ -419,6 +363,8 @@ class QuadVectorEnv(VectorEnv):
         threads: Optional[int] = None,
         max_episode_steps: Optional[int] = None,
         normalize_obs: bool = False,
+        randomize: Optional[dict] = None,
+        latency_s: float = 0.0,
     ) -> None:
         # gym.make_vec passes the registration's max_episode_steps: the episode unless episode_s
         # says otherwise (a vector env truncates itself; no TimeLimit wraps it).
@@ -426,7 +372,7 @@ class QuadVectorEnv(VectorEnv):
             episode_s = int(max_episode_steps) * dt
         self.num_envs = int(num_envs)
         self._b = _Batch(self.num_envs, task, vehicle, config, dt, substep_s, action, target, episode_s,
-                         init_noise, max_tilt_deg, max_error_m, wind, threads, normalize_obs)
+                         init_noise, max_tilt_deg, max_error_m, wind, threads, normalize_obs, randomize, latency_s)
         self.single_observation_space, self.single_action_space = _spaces(normalize_obs)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
@@ -444,14 +390,7 @@ class QuadVectorEnv(VectorEnv):
 
     def _infos(self) -> dict:
         """Per-vehicle info as Gymnasium's vector envs give it: arrays, each with its ``_`` mask."""
-        b, all_ = self._b, np.ones(self.num_envs, dtype=bool)
-        k = np.minimum(b.k, b.steps)
-        with np.errstate(invalid="ignore"):
-            err = np.linalg.norm(b.states[:, 0:3] - b.ref_p[k], axis=1)
-        reason = np.array([str(r) or None for r in b.reason], dtype=object)
-        out = {"t": b.k * b.dt, "position_error_m": np.where(np.isfinite(err), err, np.inf), "crash_reason": reason}
-        out.update({f"_{key}": all_ for key in list(out)})
-        return out
+        return self._b.core.infos()
 
     def step(self, actions):
         a = np.asarray(actions, dtype=np.float64).reshape(self.num_envs, 4)

@@ -7,6 +7,7 @@
 
 mod control;
 mod convert;
+mod env;
 mod pinn;
 mod plant;
 
@@ -21,6 +22,7 @@ fn _quadpinn(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<plant::PyVehicle>()?;
     m.add_class::<plant::Sim>()?;
     m.add_class::<plant::BatchSim>()?;
+    m.add_class::<env::EnvCore>()?;
     m.add_class::<control::PyConfig>()?;
     m.add_class::<control::PyController>()?;
     m.add_class::<pinn::PinnPlan>()?;
@@ -28,6 +30,12 @@ fn _quadpinn(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(control::fly, m)?)?;
     m.add_function(wrap_pyfunction!(pinn::train_pinn, m)?)?;
     m.add("STATE_DIM", quad_dynamics::STATE_DIM)?;
+    let rl = pyo3::types::PyDict::new(py);
+    rl.set_item("OBS_DIM", flight::rl::OBS_DIM)?;
+    rl.set_item("OBS_SCALE", flight::rl::OBS_SCALE.to_vec())?;
+    rl.set_item("OBS_CLIP", flight::rl::OBS_CLIP)?;
+    rl.set_item("CRASH_PENALTY", flight::rl::CRASH_PENALTY)?;
+    m.add("RL_TASK", rl)?;
     m.add("REFERENCE_FIELDS", control::REFERENCE_FIELDS.to_vec())?;
     m.add("PLAN_CHANNELS", pinn::PLAN_CHANNELS.to_vec())?;
     m.add("TRAJECTORY_COLUMNS", flight::replay::TRAJECTORY_COLUMNS.to_vec())?;

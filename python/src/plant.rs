@@ -352,9 +352,14 @@ impl Core {
 
 /// The wind of a simulator from a `WindConfig` dict (the `[conditions.wind]` TOML form) and seed.
 fn wind_from(py: Python<'_>, wind: Option<&Bound<'_, PyAny>>, seed: u64, duration_s: f64) -> PyResult<Wind> {
-    let Some(w) = wind else { return Ok(Wind::None) };
-    let cfg: WindConfig = to_toml(w, "wind")?.try_into().map_err(|e| config_error(py, "wind", e, &[]))?;
+    let cfg = wind_config(py, wind)?;
     flight::conditions::wind_of(&cfg, seed, duration_s).map_err(|e| dynamics_error(py, "wind", e))
+}
+
+/// A `WindConfig` from its dict (the `[conditions.wind]` TOML form); None: still air.
+pub(crate) fn wind_config(py: Python<'_>, wind: Option<&Bound<'_, PyAny>>) -> PyResult<WindConfig> {
+    let Some(w) = wind else { return Ok(WindConfig::None) };
+    to_toml(w, "wind")?.try_into().map_err(|e| config_error(py, "wind", e, &[]))
 }
 
 /// Checks the tick period and sub-step of a step-by-step simulator.
@@ -489,6 +494,24 @@ pub struct BatchSim {
 /// Vehicles per rayon task: fewer than this run on the calling thread.
 const MIN_PER_TASK: usize = 64;
 
+/// A pool of `threads` threads, or None (rayon's global pool).
+pub(crate) fn pool_of(py: Python<'_>, threads: Option<usize>) -> PyResult<Option<rayon::ThreadPool>> {
+    match threads {
+        None => Ok(None),
+        Some(0) => Err(config_error(
+            py,
+            "",
+            "`threads` = 0 is invalid: expected at least 1 (None: rayon's global pool)",
+            &[],
+        )),
+        Some(t) => rayon::ThreadPoolBuilder::new()
+            .num_threads(t)
+            .build()
+            .map(Some)
+            .map_err(|e| PyValueError::new_err(format!("cannot start {t} threads: {e}"))),
+    }
+}
+
 impl BatchSim {
     fn run<R: Send>(&self, f: impl FnOnce() -> R + Send) -> R {
         match &self.pool {
@@ -531,23 +554,7 @@ impl BatchSim {
         let vehicle = vehicle_or_paper(vehicle);
         let core = core_of(py, &vehicle, dt, substep_s, integrator, wind, seed, wind_duration_s)?;
         let x = core.plant.hover_state(nalgebra::Vector3::zeros());
-        let pool = match threads {
-            None => None,
-            Some(0) => {
-                return Err(config_error(
-                    py,
-                    "",
-                    "`threads` = 0 is invalid: expected at least 1 (None: rayon's global pool)",
-                    &[],
-                ));
-            }
-            Some(t) => Some(
-                rayon::ThreadPoolBuilder::new()
-                    .num_threads(t)
-                    .build()
-                    .map_err(|e| PyValueError::new_err(format!("cannot start {t} threads: {e}")))?,
-            ),
-        };
+        let pool = pool_of(py, threads)?;
         Ok(Self { core, envs: vec![Env::new(x); n], hz: 1.0 / dt, pool })
     }
 
@@ -639,6 +646,15 @@ impl BatchSim {
             let core = &self.core;
             let envs = &mut self.envs;
             let pool = &self.pool;
+            if n < MIN_PER_TASK {
+                // Too few for a task of their own: on this thread, with the GIL (no hand-off to
+                // a pool and back per step).
+                for ((e, u), o) in envs.iter_mut().zip(cmds.chunks_exact(4)).zip(out_slice.chunks_exact_mut(STATE_DIM)) {
+                    core.step(e, u, hz);
+                    o.copy_from_slice(e.x.as_slice());
+                }
+                return Ok(());
+            }
             py.detach(|| {
                 let mut work = move || {
                     envs.par_iter_mut()

@@ -182,3 +182,59 @@ def test_normalised_observations_are_the_raw_ones_over_their_scales():
     spread = np.std(np.array(seen), axis=0)
     assert spread.max() < 3.0, spread
     check_env(QuadEnv("hover", normalize_obs=True), skip_render_check=True)
+
+
+def test_many_vehicles_on_a_pool_are_the_same_bits_as_on_one_thread():
+    # 200 vehicles step on a rayon pool (128 or more), fewer on the calling thread.
+    a = np.random.default_rng(7).uniform(-0.3, 0.3, (30, 200, 4))
+    runs = []
+    for threads in (1, 2):
+        env = QuadVectorEnv(num_envs=200, threads=threads, wind={"kind": "dryden", "severity": "light"})
+        env.reset(seed=3)
+        runs.append([env.step(a[k])[0] for k in range(30)])
+    assert all(np.array_equal(x, y) for x, y in zip(*runs))
+
+
+def test_realism_options_change_what_they_should():
+    def end_state(seed, **kw):
+        env = QuadEnv("hover", init_noise=0.0, **kw)
+        env.reset(seed=seed)
+        for _ in range(100):
+            _, _, term, trunc, info = env.step(np.zeros(4, dtype=np.float32))
+        return info["state"]
+
+    still = end_state(0)
+    # A randomised vehicle drifts from the nominal hover, differently per seed, the same for one.
+    r = {"mass": 0.2, "inertia": 0.2, "thrust": 0.1, "motor_time": 0.5}
+    a, a2, b = end_state(0, randomize=r), end_state(0, randomize=r), end_state(1, randomize=r)
+    assert np.array_equal(a, a2) and not np.array_equal(a, b)
+    assert abs(a[2] - still[2]) > 1e-3, "another mass or thrust: the nominal hover speeds climb or sink"
+    # Turbulence: each episode a realisation of its own.
+    w = {"kind": "dryden", "severity": "moderate"}
+    assert not np.array_equal(end_state(0, wind=w), end_state(1, wind=w))
+    assert not np.array_equal(end_state(0, wind=w), still)
+    # Latency: the first ticks fly hover commands whatever the action.
+    env = QuadEnv("hover", init_noise=0.0, latency_s=0.03)
+    env.reset(seed=0)
+    for _ in range(3):
+        obs, *_ = env.step(np.ones(4, dtype=np.float32))
+    assert np.max(np.abs(obs[:12])) < 1e-6
+    obs, *_ = env.step(np.ones(4, dtype=np.float32))
+    assert obs[12] > 0.0, "the fourth tick's command is the first action: the rotors speed up"
+
+
+def test_the_vector_env_gives_each_vehicle_its_own_turbulence():
+    env = QuadVectorEnv(num_envs=2, init_noise=0.0, wind={"kind": "dryden", "severity": "moderate"})
+    env.reset(seed=0)
+    for _ in range(50):
+        obs, *_ = env.step(np.zeros((2, 4), dtype=np.float32))
+    assert not np.array_equal(obs[0], obs[1])
+
+
+def test_bad_realism_options_are_named():
+    with pytest.raises(ValueError, match="randomize.gravity"):
+        QuadEnv("hover", randomize={"gravity": 0.1})
+    with pytest.raises(Exception, match="randomize.mass"):
+        QuadEnv("hover", randomize={"mass": 0.9})
+    with pytest.raises(ValueError, match="latency_s"):
+        QuadEnv("hover", latency_s=0.015)

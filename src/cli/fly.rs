@@ -48,6 +48,11 @@ pub struct FlyArgs {
     /// the grid): the --controller cascade (default: pid-tuned) closed around the network's plan
     #[arg(long)]
     pinn_weights: Option<PathBuf>,
+    /// Fly a trained RL policy (a policy file, flight::rl::policy; python/examples/export_policy.py
+    /// writes one from Stable-Baselines3's PPO) instead of --controller: it acts at its own tick
+    /// (a multiple of the flight's) and holds its commands in between
+    #[arg(long, conflicts_with_all = ["model", "pinn_weights", "mpc_model"])]
+    policy: Option<PathBuf>,
     /// Start from the config's [conditions] section instead of the ideal world (the options below
     /// then change it)
     #[arg(long)]
@@ -156,8 +161,26 @@ pub fn main(args: FlyArgs) -> Result<()> {
     let conditions = fly_conditions(&args, &cfg, &opts, &vehicle)
         .with_context(|| format!("the flight's conditions (options and {cfg_name} [conditions])"))?;
     let start = Instant::now();
-    let name = controller.name().to_string();
+    let mut name = controller.name().to_string();
     let flight = match (&args.pinn_weights, &model) {
+        _ if args.policy.is_some() => {
+            let file = args.policy.as_ref().expect("checked");
+            let text = std::fs::read_to_string(file).with_context(|| format!("reading {}", file.display()))?;
+            let policy = flight::rl::policy::Policy::from_toml(&text)
+                .with_context(|| format!("policy file {}", file.display()))?;
+            let ratio = policy.dt_s * opts.tick_hz;
+            if (ratio - ratio.round()).abs() > 1e-9 || ratio.round() < 1.0 {
+                bail!(
+                    "policy file {}: its tick ({} s) is not a whole number of the flight's ({} s): pass --tick-hz",
+                    file.display(),
+                    policy.dt_s,
+                    1.0 / opts.tick_hz
+                );
+            }
+            name = format!("policy ({})", file.display());
+            let controller = flight::rl::policy::PolicyController::new(policy, &vehicle, path.clone());
+            flight::fly_controller_in(&controller, &vehicle, &path, &opts, &conditions, args.seed)
+        }
         (_, Some(m)) => flight::fly_stepped(&controller, m, &path, &opts, &conditions),
         (None, None) => flight::fly_in(&controller, &vehicle, &path, &opts, &conditions, args.seed),
         (Some(file), None) => {

@@ -41,6 +41,7 @@ mod error;
 mod fly;
 pub mod pinn;
 pub mod replay;
+pub mod rl;
 pub mod training;
 pub mod trajectory;
 
