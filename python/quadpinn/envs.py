@@ -111,7 +111,7 @@ class _Batch:
         if not (np.isfinite(init_noise) and init_noise >= 0.0):
             raise ValueError(f"`init_noise` = {init_noise} is invalid: expected a finite number >= 0")
         self.vehicle = vehicle if vehicle is not None else Vehicle.paper()
-        self.n, self.dt, self.action, self.init_noise = n, dt, action, float(init_noise)
+        self.n, self.dt, self.init_noise = n, dt, float(init_noise)
         if task == "hover":
             tgt = np.asarray(target if target is not None else (0.0, 0.0, 1.5), dtype=np.float64)
             if tgt.shape != (3,) or not np.all(np.isfinite(tgt)):
@@ -137,7 +137,6 @@ class _Batch:
                             max_tilt_deg=max_tilt_deg, max_error_m=max_error_m,
                             normalize_obs=bool(normalize_obs), wind=wind, randomize=randomize,
                             latency_s=float(latency_s), threads=threads)
-        self.normalize_obs = bool(normalize_obs)
         self.per_episode_draws = wind is not None or bool(randomize)
 
     @property
