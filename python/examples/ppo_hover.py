@@ -13,7 +13,8 @@ never trained on), and writes into ``--out``:
 - ``curve.csv``: steps, wall time, mean evaluation return, crashes of 20, mean and largest end
   position error (m), and the same for the training episodes' returns;
 - ``curve.svg``: the learning curve (return and end position error against steps);
-- ``policy.zip``: the final policy (SB3's format), ``summary.json``: the final evaluation.
+- ``policy.zip``: the final policy (SB3's format), ``best.zip``: the policy of the best evaluation
+  (fewest crashes, then the highest return), ``summary.json``: the final and the best evaluation.
 
 The goal of docs/python.md: no crash in the 20 evaluation episodes and an end position error below
 5 cm, within 10 minutes of training on a 2-core machine.
@@ -119,7 +120,7 @@ def main() -> None:
 
         def __init__(self) -> None:
             super().__init__()
-            self.next, self.eval_s = args.eval_every, 0.0
+            self.next, self.eval_s, self.best = args.eval_every, 0.0, None
 
         def _on_step(self) -> bool:
             if self.num_timesteps >= self.next:
@@ -132,6 +133,11 @@ def main() -> None:
                 row = {"steps": self.num_timesteps, "train_s": time.perf_counter() - start - self.eval_s,
                        **ev, "train_return_mean": train}
                 rows.append(row)
+                # The best so far: fewest crashes, then the highest return (PPO can get worse).
+                key = (-ev["crashes"], ev["return_mean"])
+                if self.best is None or key > self.best[0]:
+                    self.best = (key, row)
+                    self.model.save(os.path.join(args.out, "best.zip"))
                 print(f"{row['steps']:>8} steps {row['train_s']:7.1f} s: eval return {ev['return_mean']:7.1f}, "
                       f"crashes {ev['crashes']}/20, end error mean {100 * ev['end_error_mean_m']:.1f} cm, "
                       f"max {100 * ev['end_error_max_m']:.1f} cm; train return {train:.1f}", flush=True)
@@ -148,6 +154,7 @@ def main() -> None:
         w.writerows(rows)
     summary = {"env": env_id, "env_kwargs": env_kwargs, "steps": args.steps, "n_envs": args.n_envs,
                "seed": args.seed, "train_s": train_s, "final": final,
+               "best": curve.best[1] if curve.best else None,
                "goal_met": final["crashes"] == 0 and final["end_error_max_m"] < 0.05}
     with open(os.path.join(args.out, "summary.json"), "w") as f:
         json.dump(summary, f, indent=2)

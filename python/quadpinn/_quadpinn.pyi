@@ -99,7 +99,9 @@ def simulate(
 class Sim:
     """One vehicle stepped from Python: each `step` holds the rotor commands for `dt` (RK4
     sub-steps of at most `substep_s`). `wind`: a [conditions.wind] dict, e.g.
-    {"kind": "dryden", "severity": "light"}, drawn from `seed`."""
+    {"kind": "dryden", "severity": "light"}, drawn from `seed`. `randomize`: {"mass": 0.2,
+    "inertia": 0.2, "thrust": 0.1, "motor_time": 0.5}, the vehicle's factors drawn uniformly in
+    [1 - r, 1 + r] from `seed` (flight::rl::Randomization)."""
 
     def __init__(
         self,
@@ -111,6 +113,7 @@ class Sim:
         seed: int = 0,
         wind_duration_s: float = 60.0,
         state: Optional[ArrayLike] = None,
+        randomize: Optional[Mapping[str, float]] = None,
     ) -> None: ...
     def reset(self, state: Optional[ArrayLike] = None) -> FloatArray:
         """Back to `state` (default: a hover at the origin) at t = 0."""
@@ -127,7 +130,9 @@ class Sim:
 class BatchSim:
     """B vehicles stepped at once in Rust on a rayon pool (its own with `threads`, else the
     global one), the GIL released; the same bits as `Sim` for each vehicle, whatever the
-    thread count. A vehicle whose state stops being finite is frozen and flagged in `failed`."""
+    thread count. A vehicle whose state stops being finite is frozen and flagged in `failed`.
+    Vehicle i is `Sim(seed=seed + i, ...)`'s with `randomize` (its own vehicle) and, with
+    `wind_per_vehicle=True`, its own wind realisation (else one realisation for all)."""
 
     def __init__(
         self,
@@ -140,6 +145,8 @@ class BatchSim:
         seed: int = 0,
         wind_duration_s: float = 60.0,
         threads: Optional[int] = None,
+        wind_per_vehicle: bool = False,
+        randomize: Optional[Mapping[str, float]] = None,
     ) -> None: ...
     def __len__(self) -> int: ...
     def reset(self, states: Optional[FloatArray] = None, env_ids: Optional[Sequence[int]] = None) -> FloatArray:

@@ -4,7 +4,7 @@
 //! many step on a rayon pool with the GIL released, as `BatchSim` does. Each episode draws its
 //! own wind realisation and randomised vehicle from the seed its reset is given.
 
-use flight::rl::{ActionMode, Episode, OBS_DIM, Randomization, Reference, StepOutcome, Task, TaskOptions};
+use flight::rl::{ActionMode, Episode, OBS_DIM, Reference, StepOutcome, Task, TaskOptions};
 use nalgebra::Vector3;
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayDyn, PyArrayMethods};
 use pyo3::exceptions::PyValueError;
@@ -14,7 +14,7 @@ use quad_dynamics::{STATE_DIM, StateVector};
 use rayon::prelude::*;
 
 use crate::convert::{config_error, dynamics_error, type_name, with_f64_values};
-use crate::plant::{PyVehicle, pool_of, vehicle_or_paper, wind_config};
+use crate::plant::{PyVehicle, pool_of, randomization, vehicle_or_paper, wind_config};
 
 /// Vehicles below which a step stays on the calling thread (and keeps the GIL).
 const MIN_PARALLEL: usize = 128;
@@ -61,30 +61,6 @@ fn action4(obj: &Bound<'_, PyAny>) -> PyResult<[f64; 4]> {
         return Err(PyValueError::new_err(format!("the actions must be finite, got {a:?}")));
     }
     Ok(a)
-}
-
-/// The `randomize` dict: `mass`, `inertia`, `thrust`, `motor_time` (each a fraction, absent: 0).
-fn randomization(d: Option<&Bound<'_, PyDict>>) -> PyResult<Randomization> {
-    let mut r = Randomization::default();
-    let Some(d) = d else { return Ok(r) };
-    for (k, v) in d.iter() {
-        let key: String = k.extract()?;
-        let slot = match key.as_str() {
-            "mass" => &mut r.mass,
-            "inertia" => &mut r.inertia,
-            "thrust" => &mut r.thrust,
-            "motor_time" => &mut r.motor_time,
-            _ => {
-                return Err(PyValueError::new_err(format!(
-                    "`randomize.{key}` is not an option: expected mass, inertia, thrust or motor_time"
-                )));
-            }
-        };
-        *slot = v.extract().map_err(|_| {
-            pyo3::exceptions::PyTypeError::new_err(format!("`randomize.{key}` must be a float, got {}", type_name(&v)))
-        })?;
-    }
-    Ok(r)
 }
 
 impl EnvCore {
@@ -163,7 +139,7 @@ impl EnvCore {
             max_error_m,
             normalize_obs,
             wind: wind_config(py, wind)?,
-            randomize: randomization(randomize)?,
+            randomize: randomization(py, randomize)?,
             latency_ticks: ticks.round() as usize,
         };
         let task = Task::new(vehicle_or_paper(vehicle), reference, opts)

@@ -12,6 +12,8 @@ use quad_dynamics::{
     AnyIntegrator, DormandPrince, Euler, IntegratorMemory, Quadcopter, Rk4, RotorSchedule, STATE_DIM,
     SimOptions, StateVector, Trajectory, Wind, WindConfig, integrate_held,
 };
+use flight::rl::Randomization;
+use quad_dynamics::DynamicsError;
 use rayon::prelude::*;
 
 use crate::convert::{
@@ -312,11 +314,20 @@ struct Env {
     memory: IntegratorMemory,
     /// Why it stopped (time and message) once its state stopped being finite.
     failed: Option<String>,
+    /// Its own vehicle (`randomize`), else the simulator's.
+    plant: Option<Box<Quadcopter>>,
+    /// Its own wind realisation (`wind_per_vehicle`), else the simulator's.
+    wind: Option<Wind>,
 }
 
 impl Env {
     fn new(x: StateVector) -> Self {
-        Self { x, t0: 0.0, j: 0, memory: IntegratorMemory::default(), failed: None }
+        Self { x, t0: 0.0, j: 0, memory: IntegratorMemory::default(), failed: None, plant: None, wind: None }
+    }
+
+    /// Back to `x` at t = 0, its own vehicle and wind kept.
+    fn restart(&mut self, x: StateVector) {
+        *self = Self { plant: self.plant.take(), wind: self.wind.take(), ..Self::new(x) };
     }
 
     fn time(&self, hz: f64) -> f64 {
@@ -333,9 +344,9 @@ impl Core {
         let (t0, t1) = (env.t0 + env.j as f64 / hz, env.t0 + (env.j + 1) as f64 / hz);
         let u = [cmd[0], cmd[1], cmd[2], cmd[3]];
         let r = integrate_held(
-            &self.plant,
+            env.plant.as_deref().unwrap_or(&self.plant),
             &self.integrator,
-            &self.wind,
+            env.wind.as_ref().unwrap_or(&self.wind),
             &mut env.x,
             t0,
             t1,
@@ -354,6 +365,35 @@ impl Core {
 fn wind_from(py: Python<'_>, wind: Option<&Bound<'_, PyAny>>, seed: u64, duration_s: f64) -> PyResult<Wind> {
     let cfg = wind_config(py, wind)?;
     flight::conditions::wind_of(&cfg, seed, duration_s).map_err(|e| dynamics_error(py, "wind", e))
+}
+
+/// The `randomize` dict: `mass`, `inertia`, `thrust`, `motor_time` (fractions, absent: 0; see
+/// flight::rl::Randomization), checked.
+pub(crate) fn randomization(py: Python<'_>, d: Option<&Bound<'_, PyDict>>) -> PyResult<Randomization> {
+    let mut r = Randomization::default();
+    let Some(d) = d else { return Ok(r) };
+    for (k, v) in d.iter() {
+        let key: String = k.extract()?;
+        let slot = match key.as_str() {
+            "mass" => &mut r.mass,
+            "inertia" => &mut r.inertia,
+            "thrust" => &mut r.thrust,
+            "motor_time" => &mut r.motor_time,
+            _ => {
+                return Err(PyValueError::new_err(format!(
+                    "`randomize.{key}` is not an option: expected mass, inertia, thrust or motor_time"
+                )));
+            }
+        };
+        *slot = v.extract().map_err(|_| {
+            PyTypeError::new_err(format!("`randomize.{key}` must be a float, got {}", crate::convert::type_name(&v)))
+        })?;
+    }
+    let bad = r.check();
+    if !bad.is_empty() {
+        return Err(dynamics_error(py, "randomize", DynamicsError::InvalidParams(bad)));
+    }
+    Ok(r)
 }
 
 /// A `WindConfig` from its dict (the `[conditions.wind]` TOML form); None: still air.
@@ -403,7 +443,7 @@ pub struct Sim {
 #[pymethods]
 impl Sim {
     #[new]
-    #[pyo3(signature = (vehicle=None, dt=0.005, substep_s=1e-3, integrator="rk4", wind=None, seed=0, wind_duration_s=60.0, state=None))]
+    #[pyo3(signature = (vehicle=None, dt=0.005, substep_s=1e-3, integrator="rk4", wind=None, seed=0, wind_duration_s=60.0, state=None, randomize=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -415,8 +455,11 @@ impl Sim {
         seed: u64,
         wind_duration_s: f64,
         state: Option<&Bound<'_, PyAny>>,
+        randomize: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
-        let vehicle = vehicle_or_paper(vehicle);
+        // A randomised vehicle is the one simulated (drawn from `seed`).
+        let nominal = vehicle_or_paper(vehicle);
+        let vehicle = randomization(py, randomize)?.draw(&nominal, seed).unwrap_or(nominal);
         let core = core_of(py, &vehicle, dt, substep_s, integrator, wind, seed, wind_duration_s)?;
         let x = match state {
             Some(s) => state_from(s, "state")?,
@@ -436,7 +479,7 @@ impl Sim {
             Some(s) => state_from(s, "state")?,
             None => self.core.plant.hover_state(nalgebra::Vector3::zeros()),
         };
-        self.env = Env::new(x);
+        self.env.restart(x);
         Ok(self.env.x.as_slice().to_vec().into_pyarray(py))
     }
 
@@ -529,7 +572,7 @@ impl BatchSim {
 #[pymethods]
 impl BatchSim {
     #[new]
-    #[pyo3(signature = (vehicle=None, n=1, dt=0.005, substep_s=1e-3, integrator="rk4", wind=None, seed=0, wind_duration_s=60.0, threads=None))]
+    #[pyo3(signature = (vehicle=None, n=1, dt=0.005, substep_s=1e-3, integrator="rk4", wind=None, seed=0, wind_duration_s=60.0, threads=None, wind_per_vehicle=false, randomize=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -542,6 +585,8 @@ impl BatchSim {
         seed: u64,
         wind_duration_s: f64,
         threads: Option<usize>,
+        wind_per_vehicle: bool,
+        randomize: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
         if !(1..=1 << 24).contains(&n) {
             return Err(config_error(
@@ -555,7 +600,20 @@ impl BatchSim {
         let core = core_of(py, &vehicle, dt, substep_s, integrator, wind, seed, wind_duration_s)?;
         let x = core.plant.hover_state(nalgebra::Vector3::zeros());
         let pool = pool_of(py, threads)?;
-        Ok(Self { core, envs: vec![Env::new(x); n], hz: 1.0 / dt, pool })
+        let mut envs = vec![Env::new(x); n];
+        // Vehicle i: its own draw of the vehicle and of the wind from seed + i.
+        let r = randomization(py, randomize)?;
+        let cfg = wind_config(py, wind)?;
+        for (i, e) in envs.iter_mut().enumerate() {
+            let s = seed.wrapping_add(i as u64);
+            e.plant = r.draw(core.plant.vehicle(), s).map(|v| Box::new(Quadcopter::new(v)));
+            if wind_per_vehicle {
+                e.wind = Some(
+                    flight::conditions::wind_of(&cfg, s, wind_duration_s).map_err(|e| dynamics_error(py, "wind", e))?,
+                );
+            }
+        }
+        Ok(Self { core, envs, hz: 1.0 / dt, pool })
     }
 
     /// Number of vehicles.
@@ -590,7 +648,7 @@ impl BatchSim {
             })?,
         };
         for (&i, x) in ids.iter().zip(xs) {
-            self.envs[i] = Env::new(x);
+            self.envs[i].restart(x);
         }
         self.states_array(py)
     }

@@ -101,3 +101,28 @@ def test_inputs_are_read_without_a_copy_and_outputs_written_in_place():
     wide = np.full((8, 8), q.Vehicle.paper().hover_speed)
     b2 = q.BatchSim(n=8)
     assert np.array_equal(b2.step(wide[:, ::2]), out)
+
+
+def test_each_batch_vehicle_can_have_its_own_vehicle_and_wind():
+    # Vehicle i of the batch is Sim(seed=seed + i) with the same options, bit for bit.
+    v = q.Vehicle.paper()
+    wind = {"kind": "dryden", "severity": "moderate"}
+    r = {"mass": 0.2, "inertia": 0.2, "thrust": 0.1, "motor_time": 0.5}
+    x0 = v.hover_state((0.0, 0.0, 1.5))
+    b = q.BatchSim(v, 3, wind=wind, seed=5, wind_duration_s=2.0, wind_per_vehicle=True, randomize=r)
+    b.reset(np.tile(x0, (3, 1)))
+    u = np.full((3, 4), v.hover_speed)
+    singles = [q.Sim(v, wind=wind, seed=5 + i, wind_duration_s=2.0, randomize=r, state=x0) for i in range(3)]
+    for _ in range(100):
+        xs = b.step(u)
+        for i, s in enumerate(singles):
+            assert np.array_equal(xs[i], s.step(u[i]))
+    assert not np.array_equal(xs[0], xs[1]) and not np.array_equal(xs[1], xs[2])
+    # Without the options the vehicles share the vehicle and the wind: the same start, the same flight.
+    shared = q.BatchSim(v, 2, wind=wind, seed=5, wind_duration_s=2.0)
+    shared.reset(np.tile(x0, (2, 1)))
+    for _ in range(50):
+        ys = shared.step(u[:2])
+    assert np.array_equal(ys[0], ys[1])
+    with pytest.raises(q.ConfigError, match="randomize.thrust"):
+        q.Sim(v, randomize={"thrust": 2.0})

@@ -144,8 +144,39 @@ pub struct Randomization {
 }
 
 impl Randomization {
-    fn is_none(&self) -> bool {
-        *self == Self::default()
+    /// Every fraction out of its range, named `randomize.FIELD`.
+    pub fn check(&self) -> Vec<FieldError> {
+        [
+            ("mass", self.mass, 0.5),
+            ("inertia", self.inertia, 0.5),
+            ("thrust", self.thrust, 0.5),
+            ("motor_time", self.motor_time, 0.9),
+        ]
+        .into_iter()
+        .filter(|(_, v, hi)| !(0.0..=*hi).contains(v))
+        .map(|(name, v, hi)| FieldError {
+            name: format!("randomize.{name}"),
+            value: v.to_string(),
+            expected: format!("0 to {hi}"),
+        })
+        .collect()
+    }
+
+    /// The vehicle of one draw from `seed` (None when nothing is randomised).
+    pub fn draw(&self, nominal: &Vehicle, seed: u64) -> Option<Vehicle> {
+        if *self == Self::default() {
+            return None;
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut draw = |r: f64| 1.0 + r * (2.0 * rng.random::<f64>() - 1.0);
+        let mismatch = MismatchConfig {
+            mass_factor: draw(self.mass),
+            inertia_factor: [draw(self.inertia), draw(self.inertia), draw(self.inertia)],
+            thrust_coeff_factor: draw(self.thrust),
+            motor_time_factor: draw(self.motor_time),
+            ..MismatchConfig::default()
+        };
+        Some(mismatch.apply(nominal))
     }
 }
 
@@ -357,16 +388,8 @@ impl Task {
             format!("{n} positions, {} velocities, {} yaws", reference.velocity.len(), reference.yaw.len()),
             "as many of each",
         );
-        let r = &opts.randomize;
-        for (name, v, hi) in [
-            ("randomize.mass", r.mass, 0.5),
-            ("randomize.inertia", r.inertia, 0.5),
-            ("randomize.thrust", r.thrust, 0.5),
-            ("randomize.motor_time", r.motor_time, 0.9),
-        ] {
-            check((0.0..=hi).contains(&v), name, v.to_string(), &format!("0 to {hi}"));
-        }
         check(opts.latency_ticks <= 100, "latency_ticks", opts.latency_ticks.to_string(), "0 to 100");
+        bad.extend(opts.randomize.check());
         if !bad.is_empty() {
             return Err(DynamicsError::InvalidParams(bad));
         }
@@ -403,19 +426,7 @@ impl Task {
     /// (hover commands). The same seed gives the same episode.
     pub fn episode(&self, x: StateVector, seed: u64) -> Episode {
         let mut ep = Episode::new(x);
-        let r = &self.opts.randomize;
-        if !r.is_none() {
-            let mut rng = ChaCha8Rng::seed_from_u64(seed);
-            let mut draw = |r: f64| 1.0 + r * (2.0 * rng.random::<f64>() - 1.0);
-            let mismatch = MismatchConfig {
-                mass_factor: draw(r.mass),
-                inertia_factor: [draw(r.inertia), draw(r.inertia), draw(r.inertia)],
-                thrust_coeff_factor: draw(r.thrust),
-                motor_time_factor: draw(r.motor_time),
-                ..MismatchConfig::default()
-            };
-            ep.plant = Some(Box::new(Quadcopter::new(mismatch.apply(self.plant.vehicle()))));
-        }
+        ep.plant = self.opts.randomize.draw(self.plant.vehicle(), seed).map(|v| Box::new(Quadcopter::new(v)));
         if self.opts.wind != WindConfig::None {
             let duration = self.reference.steps() as f64 * self.opts.dt;
             // Checked in `new` for this config: a realisation of another seed or length is valid too.
