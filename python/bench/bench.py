@@ -162,8 +162,8 @@ def main():
     rows.append(
         (f"quadpinn BatchSim, 64 vehicles, {args.threads} threads", "1 ms", batch_rust(64, args.threads, steps=2000), "vehicle-steps/s")
     )
-    envs = env_rows(args, min_s)
-    rows.extend(envs[1:])
+    (hover, vec_default, vec_one), env_table = env_rows(args, min_s)
+    rows.extend(env_table)
 
     print(f"Python {platform.python_version()}, {os.cpu_count()} logical CPUs, NumPy {np.__version__}, quadpinn {q.__version__}")
     print(f"Python plants checked against the Rust plant: largest state difference {err:.1e} after 1 s")
@@ -180,7 +180,6 @@ def main():
         f"- batched, {args.threads} threads (1 ms) >= 5,000,000 vehicle-steps/s: {batch[0]:,.0f} "
         f"({'met' if batch[0] >= 5e6 else 'MISSED'}; per CPU second {batch[1]:,.0f})"
     )
-    hover, vec_default, vec_one = envs[0]
     print(f"- quadpinn/Hover-v0 through gym.make, random actions, >= 100,000 env steps/s: {hover:,.0f} "
           f"({'met' if hover >= 1e5 else 'MISSED'})")
     print(f"- QuadVectorEnv of {args.batch}, {args.threads} threads, >= 5,000,000 vehicle-steps/s: "
@@ -233,7 +232,7 @@ def env_rows(args, min_s):
         (f"QuadVectorEnv, {args.batch} vehicles, {args.threads} threads", "10 ms (10 RK4)", vec_default, "vehicle-steps/s"),
         (f"QuadVectorEnv, {args.batch} vehicles, {args.threads} threads, substep_s = dt", "10 ms (1 RK4)", vec_one, "vehicle-steps/s"),
     ]
-    return [(hover[0], vec_default[0], vec_one[0])] + rows
+    return (hover[0], vec_default[0], vec_one[0]), rows
 
 
 if __name__ == "__main__":

@@ -111,7 +111,7 @@ class _Batch:
         if not (np.isfinite(init_noise) and init_noise >= 0.0):
             raise ValueError(f"`init_noise` = {init_noise} is invalid: expected a finite number >= 0")
         self.vehicle = vehicle if vehicle is not None else Vehicle.paper()
-        self.n, self.dt, self.init_noise = n, dt, float(init_noise)
+        self.n, self.init_noise = n, float(init_noise)
         if task == "hover":
             tgt = np.asarray(target if target is not None else (0.0, 0.0, 1.5), dtype=np.float64)
             if tgt.shape != (3,) or not np.all(np.isfinite(tgt)):

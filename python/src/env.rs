@@ -13,8 +13,8 @@ use pyo3::types::PyDict;
 use quad_dynamics::{STATE_DIM, StateVector};
 use rayon::prelude::*;
 
-use crate::convert::{config_error, dynamics_error, type_name, with_f64_values};
-use crate::plant::{PyVehicle, pool_of, randomization, vehicle_or_paper, wind_config};
+use crate::convert::{dynamics_error, type_name, with_f64_values};
+use crate::plant::{PyVehicle, check_count, pool_of, randomization, vehicle_or_paper, wind_config};
 
 /// Vehicles below which a step stays on the calling thread (and keeps the GIL).
 const MIN_PARALLEL: usize = 128;
@@ -25,7 +25,6 @@ const MIN_PARALLEL: usize = 128;
 pub struct EnvCore {
     task: Task,
     episodes: Vec<Episode>,
-    dt: f64,
     pool: Option<rayon::ThreadPool>,
 }
 
@@ -67,11 +66,10 @@ impl EnvCore {
     fn info_dict<'py>(&self, py: Python<'py>, i: usize) -> PyResult<Bound<'py, PyDict>> {
         let ep = &self.episodes[i];
         let (p, v, yaw) = self.task.reference_at(ep);
-        let err = (ep.x.fixed_rows::<3>(0) - p).norm();
         let d = PyDict::new(py);
-        d.set_item("t", ep.k as f64 * self.dt)?;
+        d.set_item("t", ep.k as f64 * self.task.options().dt)?;
         d.set_item("state", PyArray1::from_slice(py, ep.x.as_slice()))?;
-        d.set_item("position_error_m", if err.is_finite() { err } else { f64::INFINITY })?;
+        d.set_item("position_error_m", self.task.position_error(ep))?;
         d.set_item("crash_reason", ep.crash.map(|c| c.name()))?;
         let r = PyDict::new(py);
         r.set_item("position_m", PyArray1::from_slice(py, p.as_slice()))?;
@@ -104,9 +102,7 @@ impl EnvCore {
         latency_s: f64,
         threads: Option<usize>,
     ) -> PyResult<Self> {
-        if !(1..=1 << 24).contains(&n) {
-            return Err(config_error(py, "", format!("`n` = {n} is invalid: expected 1 to {}", 1 << 24), &[]));
-        }
+        check_count(py, n)?;
         let action = match action {
             "rotor_speeds" => ActionMode::RotorSpeeds,
             "wrench" => ActionMode::Wrench,
@@ -145,7 +141,7 @@ impl EnvCore {
         let task = Task::new(vehicle_or_paper(vehicle), reference, opts)
             .map_err(|e| dynamics_error(py, "the environment", e))?;
         let start = task.start();
-        Ok(Self { task, episodes: vec![Episode::new(start); n], dt, pool: pool_of(py, threads)? })
+        Ok(Self { task, episodes: vec![Episode::new(start); n], pool: pool_of(py, threads)? })
     }
 
     /// Number of vehicles.
@@ -278,14 +274,9 @@ impl EnvCore {
     /// arrays, each with its `_` mask.
     fn infos<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let eps = &self.episodes;
-        let t: Vec<f64> = eps.iter().map(|e| e.k as f64 * self.dt).collect();
-        let err: Vec<f64> = eps
-            .iter()
-            .map(|e| {
-                let v = (e.x.fixed_rows::<3>(0) - self.task.reference_at(e).0).norm();
-                if v.is_finite() { v } else { f64::INFINITY }
-            })
-            .collect();
+        let dt = self.task.options().dt;
+        let t: Vec<f64> = eps.iter().map(|e| e.k as f64 * dt).collect();
+        let err: Vec<f64> = eps.iter().map(|e| self.task.position_error(e)).collect();
         let none = py.None();
         let names: Vec<Py<PyAny>> = eps
             .iter()

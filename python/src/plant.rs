@@ -537,6 +537,15 @@ pub struct BatchSim {
 /// Vehicles per rayon task: fewer than this run on the calling thread.
 const MIN_PER_TASK: usize = 64;
 
+/// The vehicle count of a batched simulator or environment: 1 to 2^24.
+pub(crate) fn check_count(py: Python<'_>, n: usize) -> PyResult<()> {
+    if (1..=1 << 24).contains(&n) {
+        Ok(())
+    } else {
+        Err(config_error(py, "", format!("`n` = {n} is invalid: expected 1 to {}", 1 << 24), &[]))
+    }
+}
+
 /// A pool of `threads` threads, or None (rayon's global pool).
 pub(crate) fn pool_of(py: Python<'_>, threads: Option<usize>) -> PyResult<Option<rayon::ThreadPool>> {
     match threads {
@@ -588,14 +597,7 @@ impl BatchSim {
         wind_per_vehicle: bool,
         randomize: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
-        if !(1..=1 << 24).contains(&n) {
-            return Err(config_error(
-                py,
-                "",
-                format!("`n` = {n} is invalid: expected 1 to {}", 1 << 24),
-                &[],
-            ));
-        }
+        check_count(py, n)?;
         let vehicle = vehicle_or_paper(vehicle);
         let core = core_of(py, &vehicle, dt, substep_s, integrator, wind, seed, wind_duration_s)?;
         let x = core.plant.hover_state(nalgebra::Vector3::zeros());

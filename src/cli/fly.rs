@@ -162,9 +162,8 @@ pub fn main(args: FlyArgs) -> Result<()> {
         .with_context(|| format!("the flight's conditions (options and {cfg_name} [conditions])"))?;
     let start = Instant::now();
     let mut name = controller.name().to_string();
-    let flight = match (&args.pinn_weights, &model) {
-        _ if args.policy.is_some() => {
-            let file = args.policy.as_ref().expect("checked");
+    let flight = match (&args.policy, &args.pinn_weights, &model) {
+        (Some(file), _, _) => {
             let text = std::fs::read_to_string(file).with_context(|| format!("reading {}", file.display()))?;
             let policy = flight::rl::policy::Policy::from_toml(&text)
                 .with_context(|| format!("policy file {}", file.display()))?;
@@ -181,9 +180,9 @@ pub fn main(args: FlyArgs) -> Result<()> {
             let controller = flight::rl::policy::PolicyController::new(policy, &vehicle, path.clone());
             flight::fly_controller_in(&controller, &vehicle, &path, &opts, &conditions, args.seed)
         }
-        (_, Some(m)) => flight::fly_stepped(&controller, m, &path, &opts, &conditions),
-        (None, None) => flight::fly_in(&controller, &vehicle, &path, &opts, &conditions, args.seed),
-        (Some(file), None) => {
+        (None, _, Some(m)) => flight::fly_stepped(&controller, m, &path, &opts, &conditions),
+        (None, None, None) => flight::fly_in(&controller, &vehicle, &path, &opts, &conditions, args.seed),
+        (None, Some(file), None) => {
             let Some(cascade) = controller.as_cascade().cloned() else {
                 bail!("controller file {ctl_name}: the PINN controller closes a cascade (a PID, FOPID or PID+FF file)");
             };

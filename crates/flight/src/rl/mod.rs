@@ -362,7 +362,6 @@ pub struct Task {
     plant: Quadcopter,
     reference: Reference,
     opts: TaskOptions,
-    hz: f64,
     actuation: Actuation,
 }
 
@@ -396,7 +395,7 @@ impl Task {
         // The wind's own checks, on one realisation.
         wind_of(&opts.wind, 0, opts.dt)?;
         let actuation = Actuation::new(&vehicle, opts.action);
-        Ok(Self { plant: Quadcopter::new(vehicle), reference, hz: 1.0 / opts.dt, opts, actuation })
+        Ok(Self { plant: Quadcopter::new(vehicle), reference, opts, actuation })
     }
 
     /// The nominal plant.
@@ -456,7 +455,9 @@ impl Task {
                 ep.queue.push_back(u);
                 u = ep.queue.pop_front().expect("latency_ticks commands queued");
             }
-            let (t0, t1) = (ep.k as f64 / self.hz, (ep.k + 1) as f64 / self.hz);
+            // Tick k starts at k / hz, the simulators' tick times (quadpinn.Sim's, quad_dynamics::simulate's).
+            let hz = 1.0 / self.opts.dt;
+            let (t0, t1) = (ep.k as f64 / hz, (ep.k + 1) as f64 / hz);
             let plant = ep.plant.as_deref().unwrap_or(&self.plant);
             let r = integrate_held(
                 plant,
@@ -475,10 +476,10 @@ impl Task {
         }
         ep.k += 1;
         let x = &ep.x;
-        let k = ep.k.min(self.reference.steps());
+        let (p, v, _) = self.reference_at(ep);
         let failed = ep.failed.is_some() || x.iter().any(|v| !v.is_finite());
-        let e_p = x.fixed_rows::<3>(idx::POS) - self.reference.position[k];
-        let e_v = x.fixed_rows::<3>(idx::VEL) - self.reference.velocity[k];
+        let e_p = x.fixed_rows::<3>(idx::POS) - p;
+        let e_v = x.fixed_rows::<3>(idx::VEL) - v;
         let tilt =
             x[idx::EULER].abs() > self.opts.max_tilt_rad || x[idx::EULER + 1].abs() > self.opts.max_tilt_rad;
         let far = e_p.iter().map(|e| e.abs()).fold(f64::NAN, f64::max) > self.opts.max_error_m;
@@ -512,6 +513,12 @@ impl Task {
         let (p, v, yaw) = self.reference_at(ep);
         let rotors = [0, 1, 2, 3].map(|i| ep.x[idx::ROTOR + i]);
         self.actuation.observe(&ep.x, &rotors, &p, &v, yaw, self.opts.normalize_obs, out);
+    }
+
+    /// The distance of `ep` from the reference at its tick, m (infinite when not finite).
+    pub fn position_error(&self, ep: &Episode) -> f64 {
+        let e = (ep.x.fixed_rows::<3>(idx::POS) - self.reference_at(ep).0).norm();
+        if e.is_finite() { e } else { f64::INFINITY }
     }
 
     /// The reference at `ep`'s tick: position, velocity, yaw.
