@@ -322,7 +322,7 @@ impl Mpc {
             h.step_s.is_finite() && h.step_s > 0.0 && h.step_s >= dt_s * (1.0 - 1e-9),
             "horizon.step_s",
             h.step_s,
-            format!("a finite number >= the tick period ({dt_s} s)"),
+            format!("a finite number >= the tick period ({dt_s} s = 1 / tick_hz: a slower tick needs a longer horizon step)"),
         );
         c.check((1..=50).contains(&h.substeps), "horizon.substeps", h.substeps, "1..=50");
         let w = &raw.weights;
