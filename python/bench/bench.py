@@ -189,15 +189,16 @@ def main():
 
 def env_rows(args, min_s):
     """The Gymnasium environments: one Hover-v0 through gym.make (its wrappers included) with
-    random actions drawn beforehand and with ``action_space.sample()`` per step, and the vector
-    environment at the default sub-steps and with one RK4 step per tick. Returns the goal rates
-    (Hover-v0, vector default, vector one RK4) and the table rows."""
+    random actions drawn beforehand, with ``action_space.sample()`` per step and observing the
+    indoor EKF (``sensors="indoor"``), and the vector environment at the default sub-steps and
+    with one RK4 step per tick. Returns the goal rates (Hover-v0, vector default, vector one RK4)
+    and the table rows."""
     import gymnasium as gym
 
     import quadpinn.envs as qe
 
-    def single(sample):
-        env = gym.make("quadpinn/Hover-v0")
+    def single(sample, **kw):
+        env = gym.make("quadpinn/Hover-v0", **kw)
         env.reset(seed=0)
         env.action_space.seed(0)
         acts = np.random.default_rng(0).uniform(-0.05, 0.05, (10_000, 4)).astype(np.float32)
@@ -224,11 +225,12 @@ def env_rows(args, min_s):
 
         return timed(run, min_s)
 
-    hover, sampled = single(False), single(True)
+    hover, sampled, ekf = single(False), single(True), single(False, sensors="indoor")
     vec_default, vec_one = vector(1e-3), vector(0.01)
     rows = [
         ("quadpinn/Hover-v0 (gym.make), random actions drawn beforehand", "10 ms (10 RK4)", hover, "env steps/s"),
         ("quadpinn/Hover-v0 (gym.make), action_space.sample() each step", "10 ms (10 RK4)", sampled, "env steps/s"),
+        ("quadpinn/Hover-v0 (gym.make), random actions, sensors=\"indoor\" (EKF)", "10 ms (10 RK4)", ekf, "env steps/s"),
         (f"QuadVectorEnv, {args.batch} vehicles, {args.threads} threads", "10 ms (10 RK4)", vec_default, "vehicle-steps/s"),
         (f"QuadVectorEnv, {args.batch} vehicles, {args.threads} threads, substep_s = dt", "10 ms (1 RK4)", vec_one, "vehicle-steps/s"),
     ]

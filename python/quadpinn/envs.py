@@ -41,7 +41,13 @@ Realism (flight::rl, docs/python.md), each episode drawing its own from the same
 * ``randomize``: ``{"mass": 0.2, "inertia": 0.2, "thrust": 0.1, "motor_time": 0.5}``, each
   factor drawn uniformly in ``[1 - r, 1 + r]`` per episode (the actions and observations keep the
   nominal vehicle's scales);
-* ``latency_s``: a whole number of ticks between an action and the tick it commands.
+* ``latency_s``: a whole number of ticks between an action and the tick it commands;
+* ``sensors``: ``"indoor"`` (IMU at the step rate and motion capture at 100 Hz) or ``"outdoor"``
+  (IMU, GNSS at 10 Hz, barometer and magnetometer at 50 Hz) makes the observation of the
+  estimate of the project's error-state EKF on those simulated sensors, as the controllers meet
+  them in ``quadpinn fly --config-conditions`` (the rotor entries then the rotors predicted from
+  the actions through the motor's time constant); the reward and the ends stay of the true state,
+  and ``info["estimate"]`` holds the estimate (None without sensors).
 
 The stepping is Rust's (flight::rl through quadpinn.EnvCore): a single environment on the
 calling thread, a vector environment of 128 vehicles or more on a rayon pool.
@@ -103,6 +109,7 @@ class _Batch:
         normalize_obs: bool = False,
         randomize: Optional[dict] = None,
         latency_s: float = 0.0,
+        sensors: Optional[str] = None,
     ) -> None:
         if task not in ("hover", "track"):
             raise ValueError(f"`task` = {task!r} is invalid: expected 'hover' or 'track'")
@@ -136,8 +143,8 @@ class _Batch:
         self.core = EnvCore(reference, self.vehicle, n, dt=dt, substep_s=substep_s, action=action,
                             max_tilt_deg=max_tilt_deg, max_error_m=max_error_m,
                             normalize_obs=bool(normalize_obs), wind=wind, randomize=randomize,
-                            latency_s=float(latency_s), threads=threads)
-        self.per_episode_draws = wind is not None or bool(randomize)
+                            latency_s=float(latency_s), sensors=sensors, threads=threads)
+        self.per_episode_draws = wind is not None or bool(randomize) or sensors is not None
 
     @property
     def states(self) -> np.ndarray:
@@ -149,7 +156,7 @@ class _Batch:
 
     def start_states(self, rngs: list):
         """Start states of len(rngs) vehicles and the seeds of their episodes (wind realisation,
-        randomised vehicle), one draw each from its generator."""
+        randomised vehicle, sensor noise), one draw each from its generator."""
         x = np.empty((len(rngs), 20))
         seeds = []
         base = self.vehicle.hover_state(tuple(self.ref_p[0]))
@@ -161,8 +168,8 @@ class _Batch:
             x[i, 3:6] = self.ref_v[0] + 0.5 * s * u[3:6]
             x[i, 6:8] = 0.2 * s * u[6:8]
             x[i, 8] = self.ref_yaw[0]
-            # Drawn only when something is random per episode: without wind or randomisation the
-            # generator gives the starts it gave before these options existed.
+            # Drawn only when something is random per episode: without wind, randomisation or
+            # sensors the generator gives the starts it gave before these options existed.
             seeds.append(int(rng.integers(0, 2**63)) if self.per_episode_draws else 0)
         return x, seeds
 
@@ -276,6 +283,7 @@ class QuadEnv(gym.Env):
         normalize_obs: bool = False,
         randomize: Optional[dict] = None,
         latency_s: float = 0.0,
+        sensors: Optional[str] = None,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
@@ -283,7 +291,7 @@ class QuadEnv(gym.Env):
             )
         self.render_mode = render_mode
         self._b = _Batch(1, task, vehicle, config, dt, substep_s, action, target, episode_s, init_noise,
-                         max_tilt_deg, max_error_m, wind, None, normalize_obs, randomize, latency_s)
+                         max_tilt_deg, max_error_m, wind, None, normalize_obs, randomize, latency_s, sensors)
         self.observation_space, self.action_space = _spaces(normalize_obs)
         self.task = task
         self._renderer = _Renderer(self._b.ref_p, self._b.vehicle.motor_offset_m)
@@ -364,6 +372,7 @@ class QuadVectorEnv(VectorEnv):
         normalize_obs: bool = False,
         randomize: Optional[dict] = None,
         latency_s: float = 0.0,
+        sensors: Optional[str] = None,
     ) -> None:
         # gym.make_vec passes the registration's max_episode_steps: the episode unless episode_s
         # says otherwise (a vector env truncates itself; no TimeLimit wraps it).
@@ -371,7 +380,8 @@ class QuadVectorEnv(VectorEnv):
             episode_s = int(max_episode_steps) * dt
         self.num_envs = int(num_envs)
         self._b = _Batch(self.num_envs, task, vehicle, config, dt, substep_s, action, target, episode_s,
-                         init_noise, max_tilt_deg, max_error_m, wind, threads, normalize_obs, randomize, latency_s)
+                         init_noise, max_tilt_deg, max_error_m, wind, threads, normalize_obs, randomize, latency_s,
+                         sensors)
         self.single_observation_space, self.single_action_space = _spaces(normalize_obs)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)

@@ -2,8 +2,9 @@
 //! definitions live there; python/quadpinn/envs.py wraps this in Gymnasium's API). One vehicle,
 //! or a few, step on the calling thread with the GIL held (no hand-off to a pool per step);
 //! many step on a rayon pool with the GIL released, as `BatchSim` does. Each episode draws its
-//! own wind realisation and randomised vehicle from the seed its reset is given.
+//! own wind realisation, randomised vehicle and sensor noise from the seed its reset is given.
 
+use flight::conditions::SensorProfile;
 use flight::rl::{ActionMode, Episode, OBS_DIM, Reference, StepOutcome, Task, TaskOptions};
 use nalgebra::Vector3;
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayDyn, PyArrayMethods};
@@ -71,6 +72,7 @@ impl EnvCore {
         d.set_item("state", PyArray1::from_slice(py, ep.x.as_slice()))?;
         d.set_item("position_error_m", self.task.position_error(ep))?;
         d.set_item("crash_reason", ep.crash.map(|c| c.name()))?;
+        d.set_item("estimate", ep.estimate().map(|x| PyArray1::from_slice(py, x.as_slice())))?;
         let r = PyDict::new(py);
         r.set_item("position_m", PyArray1::from_slice(py, p.as_slice()))?;
         r.set_item("velocity_m_s", PyArray1::from_slice(py, v.as_slice()))?;
@@ -84,7 +86,7 @@ impl EnvCore {
 impl EnvCore {
     /// `reference`: float64 (steps + 1, 7), per tick position (3), velocity (3), yaw.
     #[new]
-    #[pyo3(signature = (reference, vehicle=None, n=1, dt=0.01, substep_s=1e-3, action="rotor_speeds", max_tilt_deg=90.0, max_error_m=5.0, normalize_obs=false, wind=None, randomize=None, latency_s=0.0, threads=None))]
+    #[pyo3(signature = (reference, vehicle=None, n=1, dt=0.01, substep_s=1e-3, action="rotor_speeds", max_tilt_deg=90.0, max_error_m=5.0, normalize_obs=false, wind=None, randomize=None, latency_s=0.0, sensors=None, threads=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -100,6 +102,7 @@ impl EnvCore {
         wind: Option<&Bound<'_, PyAny>>,
         randomize: Option<&Bound<'_, PyDict>>,
         latency_s: f64,
+        sensors: Option<&str>,
         threads: Option<usize>,
     ) -> PyResult<Self> {
         check_count(py, n)?;
@@ -109,6 +112,16 @@ impl EnvCore {
             other => {
                 return Err(PyValueError::new_err(format!(
                     "`action` = {other:?} is invalid: expected 'rotor_speeds' or 'wrench'"
+                )));
+            }
+        };
+        let sensors = match sensors {
+            None => None,
+            Some("indoor") => Some(SensorProfile::Indoor),
+            Some("outdoor") => Some(SensorProfile::Outdoor),
+            Some(other) => {
+                return Err(PyValueError::new_err(format!(
+                    "`sensors` = {other:?} is invalid: expected None (the true state), 'indoor' or 'outdoor'"
                 )));
             }
         };
@@ -137,6 +150,7 @@ impl EnvCore {
             wind: wind_config(py, wind)?,
             randomize: randomization(py, randomize)?,
             latency_ticks: ticks.round() as usize,
+            sensors,
         };
         let task = Task::new(vehicle_or_paper(vehicle), reference, opts)
             .map_err(|e| dynamics_error(py, "the environment", e))?;
@@ -262,7 +276,7 @@ impl EnvCore {
         obs.into_pyarray(py).reshape([self.episodes.len(), OBS_DIM])
     }
 
-    /// Vehicle `i`'s info: t, state, position_error_m, crash_reason, reference.
+    /// Vehicle `i`'s info: t, state, position_error_m, crash_reason, estimate, reference.
     fn info<'py>(&self, py: Python<'py>, i: usize) -> PyResult<Bound<'py, PyDict>> {
         if i >= self.episodes.len() {
             return Err(PyValueError::new_err(format!("no vehicle {i}")));

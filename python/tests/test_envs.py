@@ -223,6 +223,38 @@ def test_realism_options_change_what_they_should():
     assert obs[12] > 0.0, "the fourth tick's command is the first action: the rotors speed up"
 
 
+def test_with_sensors_the_observation_is_the_ekf_estimate():
+    def episode(seed, sensors):
+        env = QuadEnv("hover", init_noise=0.0, sensors=sensors)
+        obs, info = env.reset(seed=seed)
+        out = [obs]
+        for _ in range(100):
+            obs, reward, term, trunc, info = env.step(np.zeros(4, dtype=np.float32))
+            assert not term
+            out.append(obs)
+        return np.array(out), info
+
+    truth, info_t = episode(0, None)
+    assert info_t["estimate"] is None
+    indoor, info = episode(0, "indoor")
+    again, _ = episode(0, "indoor")
+    other, _ = episode(1, "indoor")
+    assert np.array_equal(indoor, again) and not np.array_equal(indoor, other)
+    # The true state hovers at the target (its observation zero); the estimate is a few mm off.
+    assert np.max(np.abs(truth[:, :12])) < 1e-6
+    miss = np.abs(indoor[:, 0:3]).max()
+    assert 1e-5 < miss < 0.02, miss
+    assert np.linalg.norm(info["estimate"][0:3] - info["state"][0:3]) < 0.02
+    # The rotor entries: the predicted rotors of hover commands, hover.
+    assert np.max(np.abs(indoor[:, 12:])) < 1e-6
+    # Outdoors (GNSS) the estimate is worse than indoors (motion capture).
+    outdoor, _ = episode(0, "outdoor")
+    assert np.abs(outdoor[:, 0:3]).max() > miss
+    vec = QuadVectorEnv(num_envs=2, init_noise=0.0, sensors="indoor")
+    obs, _ = vec.reset(seed=0)
+    assert np.array_equal(obs[0], indoor[0])
+
+
 def test_the_vector_env_gives_each_vehicle_its_own_turbulence():
     env = QuadVectorEnv(num_envs=2, init_noise=0.0, wind={"kind": "dryden", "severity": "moderate"})
     env.reset(seed=0)
@@ -238,3 +270,5 @@ def test_bad_realism_options_are_named():
         QuadEnv("hover", randomize={"mass": 0.9})
     with pytest.raises(ValueError, match="latency_s"):
         QuadEnv("hover", latency_s=0.015)
+    with pytest.raises(ValueError, match='`sensors` = "gps" is invalid'):
+        QuadEnv("hover", sensors="gps")

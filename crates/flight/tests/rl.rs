@@ -243,6 +243,56 @@ fn the_flight_loop_flies_a_policy_as_the_environment_steps_it() {
 }
 
 #[test]
+fn with_sensors_the_policy_observes_the_ekf_as_the_flight_loop_does() {
+    use flight::conditions::{Conditions, ConditionsConfig, EstimatorKind, SensorProfile};
+    use flight::rl::policy::{Policy, PolicyController};
+    use flight::trajectory::{Path, TrajectoryConfig};
+    let path = Path::new(&TrajectoryConfig::Hover { position_m: [0.0, 0.0, 1.5], duration_s: 2.0 }).unwrap();
+    let (dt, steps, seed) = (0.01, 200, 7);
+    let reference = Reference::hover(Vector3::new(0.0, 0.0, 1.5), steps);
+    let policy = Policy::from_toml(&altitude_policy(dt)).unwrap();
+    let opts = TaskOptions { sensors: Some(SensorProfile::Indoor), ..TaskOptions::default() };
+    let task = Task::new(Vehicle::paper(), reference.clone(), opts).unwrap();
+    let truth = Task::new(Vehicle::paper(), reference, TaskOptions::default()).unwrap();
+    let mut ep = task.episode(task.start(), seed);
+    let (mut o, mut o_true) = ([0f32; OBS_DIM], [0f32; OBS_DIM]);
+    let (mut env, mut apart) = (Vec::new(), 0.0f32);
+    for _ in 0..steps {
+        task.observe(&ep, &mut o);
+        let rotors = [0, 1, 2, 3].map(|i| ep.x[idx::ROTOR + i]);
+        let (p, v, yaw) = task.reference_at(&ep);
+        task.actuation().observe(&ep.x, &rotors, &p, &v, yaw, false, &mut o_true);
+        apart = apart.max(o.iter().zip(&o_true).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max));
+        let a = policy.act(&o);
+        let s = task.step(&mut ep, &a);
+        assert!(!s.terminated);
+        env.push(ep.x);
+    }
+    let est = ep.estimate().expect("an estimate with sensors");
+    let miss = (est.fixed_rows::<3>(idx::POS) - ep.x.fixed_rows::<3>(idx::POS)).norm();
+    assert!(miss > 0.0 && miss < 0.01, "the indoor EKF within a centimetre of the truth: {miss} m");
+    assert!(apart > 1e-4, "the observation is the estimate's, not the truth's: at most {apart} apart");
+    assert!(truth.episode(truth.start(), seed).estimate().is_none());
+    // The same seed, the same noise: the episode again, bit for bit.
+    let mut again = task.episode(task.start(), seed);
+    for x in &env {
+        task.observe(&again, &mut o);
+        task.step(&mut again, &policy.act(&o));
+        assert_eq!(again.x, *x);
+    }
+    // The flight loop on the indoor EKF at the policy's tick, the same seed: the same flight.
+    let sim =
+        quad_dynamics::SimOptions { tick_hz: 1.0 / dt, substep_s: 1e-3, duration_s: 2.0, latency_s: 0.0 };
+    let config = ConditionsConfig { estimator: EstimatorKind::Ekf, ..ConditionsConfig::default() };
+    let conditions = Conditions::new(config, &sim, &Vehicle::paper()).unwrap();
+    let c = PolicyController::new(policy, &Vehicle::paper(), path.clone());
+    let flight = flight::fly_controller_in(&c, &Vehicle::paper(), &path, &sim, &conditions, seed).unwrap();
+    let flown = &flight.record.samples;
+    let worst = env.iter().enumerate().map(|(k, x)| (x - flown[k + 1].state).amax()).fold(0.0, f64::max);
+    assert!(worst < 1e-9, "the environment and the flight loop differ by {worst} in a state");
+}
+
+#[test]
 fn a_bad_policy_file_names_its_fields() {
     use flight::rl::policy::Policy;
     let text = altitude_policy(0.01)

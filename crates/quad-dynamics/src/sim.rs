@@ -160,7 +160,20 @@ pub struct Tick<'a> {
     acting: &'a RotorCommand,
 }
 
-impl Tick<'_> {
+impl<'a> Tick<'a> {
+    /// The tick at `t` of `plant` in state `state` under `wind`, `acting` the command acting on the
+    /// plant just before it: what [`simulate_observed`] hands its controller, for a loop stepped
+    /// by hand (for example by [`integrate_held`]).
+    pub fn new(
+        t: f64,
+        state: &'a StateVector,
+        plant: &'a Quadcopter,
+        wind: &'a Wind,
+        acting: &'a RotorCommand,
+    ) -> Self {
+        Self { t, state, plant, wind, acting }
+    }
+
     /// The true state derivative at `t` under the command acting just before the tick.
     pub fn derivative(&self) -> StateVector {
         self.plant.deriv(self.t, self.state, self.acting, self.wind)

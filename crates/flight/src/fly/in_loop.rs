@@ -2,9 +2,9 @@
 //! derivative, the EKF predicts with it and corrects with every aiding fix that is due, and the
 //! controller reads the estimate. Only the metrics read the true state.
 
-use estimator::{Ekf, EkfState, Estimator, InitialBelief};
+use estimator::{EkfState, Estimator, InitialBelief};
 use nalgebra::{UnitQuaternion, Vector3};
-use quad_dynamics::sensors::{FaultCounts, Measurement, SensorState, Sensors};
+use quad_dynamics::sensors::{FaultCounts, Measurement, SensorState};
 use quad_dynamics::state::{block, idx};
 use quad_dynamics::{StateVector, Tick};
 use serde::{Deserialize, Serialize};
@@ -49,10 +49,10 @@ pub struct EstimationErrors {
     pub faults: FaultCounts,
 }
 
-/// One flight's estimator: the sensors' and the filter's state, and the error sums.
-pub(super) struct Running<'a> {
-    sensors: &'a Sensors,
-    ekf: &'a Ekf,
+/// One flight's estimator: the sensors' and the filter's state, and the error sums (the sensor
+/// models and the filter themselves are the flight's [`InLoop`], passed to each tick).
+#[derive(Debug, Clone)]
+pub(crate) struct Running {
     sensor_state: SensorState,
     filter: EkfState,
     fixes: Vec<Measurement>,
@@ -74,7 +74,7 @@ pub(super) struct Running<'a> {
 impl InLoop {
     /// Starts the sensors from `seed` and the filter at the true initial state `x0` (unknown
     /// biases: zero, with the filter's initial uncertainty).
-    pub(super) fn start(&self, seed: u64, x0: &StateVector, gravity: f64) -> Running<'_> {
+    pub(crate) fn start(&self, seed: u64, x0: &StateVector, gravity: f64) -> Running {
         let e = block(x0, idx::EULER);
         let belief = InitialBelief {
             t: 0.0,
@@ -85,8 +85,6 @@ impl InLoop {
             gyro_bias: Vector3::zeros(),
         };
         Running {
-            sensors: &self.sensors,
-            ekf: &self.ekf,
             sensor_state: self.sensors.start(seed),
             filter: self.ekf.init(&belief),
             fixes: Vec::with_capacity(self.sensors.max_fixes_per_call()),
@@ -105,23 +103,25 @@ impl InLoop {
     }
 }
 
-impl Running<'_> {
-    /// One tick: sense, predict, correct; the estimate as the state the controller reads.
-    pub(super) fn tick(&mut self, tick: &Tick<'_>) -> StateVector {
+impl Running {
+    /// One tick of the sensors and filter of `in_loop` (those this was started by): sense,
+    /// predict, correct; the estimate as the state the controller reads.
+    pub(crate) fn tick(&mut self, in_loop: &InLoop, tick: &Tick<'_>) -> StateVector {
         let (t, x) = (tick.t, tick.state);
-        let imu = self.sensors.imu(&mut self.sensor_state, t, x, &tick.derivative(), self.gravity);
-        self.ekf.predict(&mut self.filter, &imu);
+        let (sensors, ekf) = (&in_loop.sensors, &in_loop.ekf);
+        let imu = sensors.imu(&mut self.sensor_state, t, x, &tick.derivative(), self.gravity);
+        ekf.predict(&mut self.filter, &imu);
         self.fixes.clear();
-        self.sensors.measure(&mut self.sensor_state, t, x, &mut self.fixes);
+        sensors.measure(&mut self.sensor_state, t, x, &mut self.fixes);
         for m in &self.fixes {
-            if self.ekf.correct(&mut self.filter, m).is_accepted() {
+            if ekf.correct(&mut self.filter, m).is_accepted() {
                 self.applied += 1;
             } else {
                 self.refused += 1;
             }
         }
         self.sigma_max = self.sigma_max.max(self.filter.position_sigma_m());
-        self.healthy = self.ekf.is_healthy(&self.filter);
+        self.healthy = ekf.is_healthy(&self.filter);
         if !self.healthy {
             self.unhealthy_s += self.last_t.map_or(0.0, |t0| t - t0);
             self.first_unhealthy_s.get_or_insert(t);
@@ -144,12 +144,12 @@ impl Running<'_> {
     }
 
     /// Whether the filter's estimate was healthy at the last tick (`estimator::Ekf::is_healthy`).
-    pub(super) fn is_healthy(&self) -> bool {
+    pub(crate) fn is_healthy(&self) -> bool {
         self.healthy
     }
 
     /// The error summary of the flight so far.
-    pub(super) fn errors(&self) -> EstimationErrors {
+    pub(crate) fn errors(&self) -> EstimationErrors {
         let n = self.ticks.max(1) as f64;
         EstimationErrors {
             position_rms_m: (self.sums[0] / n).sqrt(),

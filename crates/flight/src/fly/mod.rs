@@ -6,6 +6,7 @@ mod in_loop;
 mod metrics;
 
 pub use in_loop::EstimationErrors;
+pub(crate) use in_loop::Running;
 pub use metrics::{AXES, AxisErrors, Metrics, RotorUse};
 
 use control_pid::{Cascade, CascadeCommand, Controller, FlatModel, FlatOutput, flat_state};
@@ -340,8 +341,9 @@ fn fly_loop<S: FnMut(f64, &StateVector) -> CascadeCommand>(
     let wind = conditions.wind(seed, opts.duration_s)?;
     let mut step = start(&x0);
     let mut clipped_ticks = 0;
-    let mut estimator = conditions.in_loop.as_ref().map(|l| l.start(seed, &x0, plant.vehicle().gravity));
-    let failsafe = conditions.in_loop.as_ref().and_then(|l| l.failsafe.as_ref());
+    let sensing = conditions.in_loop.as_ref();
+    let mut estimator = sensing.map(|l| (l, l.start(seed, &x0, plant.vehicle().gravity)));
+    let failsafe = sensing.and_then(|l| l.failsafe.as_ref());
     // Once the failsafe takes over it keeps the flight: the time and the heading it holds. It is
     // armed by the first healthy tick (the filter's prior is not a lost fix; a bound the sensors
     // never meet leaves it disarmed).
@@ -350,8 +352,8 @@ fn fly_loop<S: FnMut(f64, &StateVector) -> CascadeCommand>(
     let record = simulate_observed(&plant, &Rk4, &wind, &x0, &opts, |tick| {
         let cmd = match &mut estimator {
             None => step(tick.t, tick.state),
-            Some(e) => {
-                let est = e.tick(tick);
+            Some((l, e)) => {
+                let est = e.tick(l, tick);
                 if let Some((landing, _)) = failsafe {
                     let healthy = e.is_healthy();
                     armed |= healthy;
@@ -367,7 +369,7 @@ fn fly_loop<S: FnMut(f64, &StateVector) -> CascadeCommand>(
         };
         finish(cmd, &mut clipped_ticks)
     })?;
-    let estimation = estimator.map(|e| e.errors());
+    let estimation = estimator.map(|(_, e)| e.errors());
     let ticks = Ticks { clipped_ticks, failsafe_s: taken_over.map(|(t, _)| t), estimation };
     Ok(assemble(record, vehicle, plant.vehicle(), path, &opts, conditions, failsafe, ticks))
 }

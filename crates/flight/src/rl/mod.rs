@@ -14,7 +14,12 @@
 //! - reward: `1 - 0.5 min(|e_p|, 1) - 0.2 min(|e_v| / 2, 1) - 0.1 min(|omega| / 5, 1)
 //!   - 0.05 |a|^2 / 4` per tick in the air, `-`[`CRASH_PENALTY`] on the tick that crashes;
 //! - realism ([`TaskOptions`]): wind with a realisation per episode, the vehicle drawn per episode
-//!   ([`Randomization`]), a latency of whole ticks;
+//!   ([`Randomization`]), a latency of whole ticks, and the observation made of an estimate
+//!   instead of the true state: the project's sensors ([`SensorProfile`]: IMU at the tick with
+//!   motion capture, or GNSS, barometer and magnetometer) into its error-state EKF, as the
+//!   controllers fly in the realistic conditions (the rotor entries then the task's prediction
+//!   of the rotors from its own commands, [`Actuation::predict_rotors`]); the reward and the ends
+//!   stay of the true state;
 //! - terminated: below the ground, roll or pitch beyond the tilt limit, a position error beyond
 //!   the error limit on an axis, or a non-finite state ([`CrashReason`]); truncated: the
 //!   reference's last sample reached without a crash.
@@ -40,16 +45,19 @@
 
 use std::collections::VecDeque;
 
+use estimator::{Ekf, EkfConfig, EstimatorError};
 use nalgebra::{Vector3, Vector4};
+use quad_dynamics::sensors::Sensors;
 use quad_dynamics::state::idx;
 use quad_dynamics::{
-    DynamicsError, FieldError, IntegratorMemory, Mixer, Quadcopter, Rk4, SimOptions, StateVector, Vehicle,
-    Wind, WindConfig, integrate_held,
+    DynamicsError, FieldError, IntegratorMemory, Mixer, MotorModel, Quadcopter, Rk4, SimOptions, StateVector,
+    Tick, Vehicle, Wind, WindConfig, integrate_held,
 };
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::conditions::{MismatchConfig, wind_of};
+use crate::conditions::{ConditionsConfig, InLoop, MismatchConfig, SensorProfile, wind_of};
+use crate::fly::Running;
 
 pub mod policy;
 
@@ -201,6 +209,9 @@ pub struct TaskOptions {
     pub randomize: Randomization,
     /// Whole ticks between an action and the tick whose commands it sets (hover commands before).
     pub latency_ticks: usize,
+    /// The observation's source: `None` the true state; a sensor suite, the estimate of the
+    /// error-state EKF matched to it (IMU at the tick; the sensors' noise from the episode's seed).
+    pub sensors: Option<SensorProfile>,
 }
 
 impl Default for TaskOptions {
@@ -216,6 +227,7 @@ impl Default for TaskOptions {
             wind: WindConfig::None,
             randomize: Randomization::default(),
             latency_ticks: 0,
+            sensors: None,
         }
     }
 }
@@ -238,6 +250,17 @@ pub struct Episode {
     wind: Option<Wind>,
     /// Commands waiting for their tick (the latency).
     queue: VecDeque<[f64; 4]>,
+    /// The estimator and what it observed, when the task observes an estimate.
+    sensing: Option<Box<Sensing>>,
+}
+
+/// An episode's estimator: the sensors' and filter's state, the estimate at the episode's tick
+/// and the predicted rotor speeds.
+#[derive(Debug, Clone)]
+struct Sensing {
+    running: Running,
+    estimate: StateVector,
+    rotors: [f64; 4],
 }
 
 impl Episode {
@@ -253,7 +276,13 @@ impl Episode {
             plant: None,
             wind: None,
             queue: VecDeque::new(),
+            sensing: None,
         }
+    }
+
+    /// The estimate the observation is made of at the episode's tick, when the task observes one.
+    pub fn estimate(&self) -> Option<&StateVector> {
+        self.sensing.as_ref().map(|s| &s.estimate)
     }
 
     /// The vehicle this episode flies, if it was randomised.
@@ -284,6 +313,8 @@ pub struct Actuation {
     mg: f64,
     torque_scale: Vector3<f64>,
     mixer: Mixer,
+    /// The time constant of the rotor prediction (the vehicle's motor's), s.
+    motor_tau_s: f64,
 }
 
 impl Actuation {
@@ -297,7 +328,22 @@ impl Actuation {
             0.125 * vehicle.motor_offset_m * mg,
             0.125 * vehicle.drag_torque_coeff / vehicle.thrust_coeff * mg,
         );
-        Self { action, hover, dw, mg, torque_scale, mixer: Mixer::new(vehicle) }
+        let motor_tau_s = match vehicle.motor {
+            MotorModel::None => 0.0,
+            MotorModel::FirstOrder { tau_s } | MotorModel::SecondOrder { tau_s, .. } => tau_s,
+        };
+        Self { action, hover, dw, mg, torque_scale, mixer: Mixer::new(vehicle), motor_tau_s }
+    }
+
+    /// The rotor speeds predicted `elapsed_s` after `rotors` with `commands` held: a first-order
+    /// lag of the vehicle's motor time constant (what an estimator's state, which has no rotor
+    /// speeds, is observed with).
+    pub fn predict_rotors(&self, rotors: &mut [f64; 4], commands: &[f64; 4], elapsed_s: f64) {
+        let alpha =
+            if self.motor_tau_s > 0.0 { 1.0 - (-elapsed_s.max(0.0) / self.motor_tau_s).exp() } else { 1.0 };
+        for (w, c) in rotors.iter_mut().zip(commands) {
+            *w += alpha * (c - *w);
+        }
     }
 
     /// The rotor speed commands of an action (each entry clamped to [-1, 1] first).
@@ -363,6 +409,8 @@ pub struct Task {
     reference: Reference,
     opts: TaskOptions,
     actuation: Actuation,
+    /// The sensors and filter of an estimated observation.
+    in_loop: Option<InLoop>,
 }
 
 impl Task {
@@ -395,7 +443,17 @@ impl Task {
         // The wind's own checks, on one realisation.
         wind_of(&opts.wind, 0, opts.dt)?;
         let actuation = Actuation::new(&vehicle, opts.action);
-        Ok(Self { plant: Quadcopter::new(vehicle), reference, opts, actuation })
+        let in_loop = match opts.sensors {
+            None => None,
+            Some(profile) => {
+                let models =
+                    ConditionsConfig { sensors: profile, ..ConditionsConfig::default() }.sensor_models();
+                let ekf = Ekf::new(EkfConfig::matched(&models, vehicle.gravity))
+                    .map_err(|EstimatorError::InvalidParams(v)| DynamicsError::InvalidParams(v))?;
+                Some(InLoop { sensors: Sensors::new(&models, 1.0 / opts.dt)?, ekf, failsafe: None })
+            }
+        };
+        Ok(Self { plant: Quadcopter::new(vehicle), reference, opts, actuation, in_loop })
     }
 
     /// The nominal plant.
@@ -421,8 +479,9 @@ impl Task {
     }
 
     /// An episode from `x` at t = 0 with what the task randomises drawn from `seed`: the vehicle
-    /// ([`Randomization`]), the wind realisation (covering the reference) and the latency's queue
-    /// (hover commands). The same seed gives the same episode.
+    /// ([`Randomization`]), the wind realisation (covering the reference), the latency's queue
+    /// (hover commands) and the sensors' noise (the filter started at `x`, its first IMU sample
+    /// and fixes at t = 0, the rotors predicted at hover). The same seed gives the same episode.
     pub fn episode(&self, x: StateVector, seed: u64) -> Episode {
         let mut ep = Episode::new(x);
         ep.plant = self.opts.randomize.draw(self.plant.vehicle(), seed).map(|v| Box::new(Quadcopter::new(v)));
@@ -432,6 +491,14 @@ impl Task {
             ep.wind = Some(wind_of(&self.opts.wind, seed, duration).expect("checked in Task::new"));
         }
         ep.queue = std::iter::repeat_n([self.actuation.hover; 4], self.opts.latency_ticks).collect();
+        if let Some(il) = &self.in_loop {
+            let plant = ep.plant.as_deref().unwrap_or(&self.plant);
+            let mut running = il.start(seed, &x, plant.vehicle().gravity);
+            let acting = [0, 1, 2, 3].map(|i| x[idx::ROTOR + i]);
+            let wind = ep.wind.as_ref().unwrap_or(&Wind::None);
+            let estimate = running.tick(il, &Tick::new(0.0, &x, plant, wind, &acting));
+            ep.sensing = Some(Box::new(Sensing { running, estimate, rotors: [self.actuation.hover; 4] }));
+        }
         ep
     }
 
@@ -450,7 +517,8 @@ impl Task {
     pub fn step(&self, ep: &mut Episode, action: &[f64; 4]) -> StepOutcome {
         let a = action.map(|a| a.clamp(-1.0, 1.0));
         if ep.failed.is_none() {
-            let mut u = self.commands(&a);
+            let sent = self.commands(&a);
+            let mut u = sent;
             if self.opts.latency_ticks > 0 {
                 ep.queue.push_back(u);
                 u = ep.queue.pop_front().expect("latency_ticks commands queued");
@@ -470,8 +538,15 @@ impl Task {
                 &u,
                 &mut ep.memory,
             );
-            if let Err(e) = r {
-                ep.failed = Some(e.to_string());
+            match r {
+                Err(e) => ep.failed = Some(e.to_string()),
+                Ok(()) => {
+                    if let (Some(il), Some(s)) = (&self.in_loop, ep.sensing.as_deref_mut()) {
+                        let wind = ep.wind.as_ref().unwrap_or(&Wind::None);
+                        s.estimate = s.running.tick(il, &Tick::new(t1, &ep.x, plant, wind, &u));
+                        self.actuation.predict_rotors(&mut s.rotors, &sent, t1 - t0);
+                    }
+                }
             }
         }
         ep.k += 1;
@@ -508,11 +583,15 @@ impl Task {
         StepOutcome { reward, terminated: crashed, truncated: ep.k >= self.reference.steps() && !crashed }
     }
 
-    /// The observation of `ep` (see the module's definitions).
+    /// The observation of `ep` (see the module's definitions): of its true state, or of its
+    /// estimate with the predicted rotors when the task observes one.
     pub fn observe(&self, ep: &Episode, out: &mut [f32; OBS_DIM]) {
         let (p, v, yaw) = self.reference_at(ep);
-        let rotors = [0, 1, 2, 3].map(|i| ep.x[idx::ROTOR + i]);
-        self.actuation.observe(&ep.x, &rotors, &p, &v, yaw, self.opts.normalize_obs, out);
+        let (x, rotors) = match &ep.sensing {
+            Some(s) => (&s.estimate, s.rotors),
+            None => (&ep.x, [0, 1, 2, 3].map(|i| ep.x[idx::ROTOR + i])),
+        };
+        self.actuation.observe(x, &rotors, &p, &v, yaw, self.opts.normalize_obs, out);
     }
 
     /// The distance of `ep` from the reference at its tick, m (infinite when not finite).

@@ -25,7 +25,7 @@
 use control_pid::{CascadeCommand, Controller};
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 use quad_dynamics::state::idx;
-use quad_dynamics::{DynamicsError, FieldError, MotorModel, StateVector, Vehicle};
+use quad_dynamics::{DynamicsError, FieldError, StateVector, Vehicle};
 use serde::Deserialize;
 
 use super::{ActionMode, Actuation, OBS_DIM};
@@ -159,7 +159,6 @@ pub struct PolicyController {
     policy: Policy,
     actuation: Actuation,
     path: Path,
-    motor_tau_s: f64,
 }
 
 /// What a [`PolicyController`] keeps between ticks.
@@ -179,12 +178,8 @@ impl PolicyController {
     /// The controller of `policy` for `vehicle` (the scales it was trained with: the nominal
     /// vehicle's) along `path`.
     pub fn new(policy: Policy, vehicle: &Vehicle, path: Path) -> Self {
-        let motor_tau_s = match vehicle.motor {
-            MotorModel::None => 0.0,
-            MotorModel::FirstOrder { tau_s } | MotorModel::SecondOrder { tau_s, .. } => tau_s,
-        };
         let actuation = Actuation::new(vehicle, policy.action);
-        Self { policy, actuation, path, motor_tau_s }
+        Self { policy, actuation, path }
     }
 }
 
@@ -202,14 +197,7 @@ impl Controller for PolicyController {
     fn update(&self, s: &mut PolicyState, t: &f64, x: &StateVector) -> CascadeCommand {
         let t = *t;
         // The predicted rotors follow the held commands over the time since the last tick.
-        let alpha = if self.motor_tau_s > 0.0 {
-            1.0 - (-(t - s.last_t).max(0.0) / self.motor_tau_s).exp()
-        } else {
-            1.0
-        };
-        for (w, c) in s.rotors.iter_mut().zip(s.held) {
-            *w += alpha * (c - *w);
-        }
+        self.actuation.predict_rotors(&mut s.rotors, &s.held, t - s.last_t);
         s.last_t = t;
         if t >= s.next_t - 1e-9 {
             let measured = [0, 1, 2, 3].map(|i| x[idx::ROTOR + i]);
