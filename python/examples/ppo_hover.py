@@ -98,6 +98,8 @@ def main() -> None:
     ap.add_argument("--eval-every", type=int, default=50_000)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--normalize-obs", action="store_true", help="the environments' normalize_obs=True")
+    ap.add_argument("--sensors", choices=["indoor", "outdoor"], help="observe the EKF on these sensors")
+    ap.add_argument("--yaw-weight", type=float, default=0.0, help="the environments' yaw_weight")
     ap.add_argument("--out", default="results/ppo-hover")
     args = ap.parse_args()
     if args.steps < 1 or args.n_envs < 1 or args.eval_every < 1:
@@ -109,6 +111,10 @@ def main() -> None:
 
     env_id = "quadpinn/Hover-v0" if args.task == "hover" else "quadpinn/Track-v0"
     env_kwargs = {"normalize_obs": True} if args.normalize_obs else {}
+    if args.sensors:
+        env_kwargs["sensors"] = args.sensors
+    if args.yaw_weight:
+        env_kwargs["yaw_weight"] = args.yaw_weight
     os.makedirs(args.out, exist_ok=True)
     venv = make_vec_env(env_id, n_envs=args.n_envs, seed=args.seed, env_kwargs=env_kwargs)
     model = PPO("MlpPolicy", venv, seed=args.seed, device="cpu", verbose=0)

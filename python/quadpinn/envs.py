@@ -21,7 +21,8 @@ Action (float32, 4, in [-1, 1]):
 
 Reward per step: an alive bonus of 1 minus bounded costs,
 ``1 - 0.5 min(|e_p|, 1) - 0.2 min(|e_v| / 2, 1) - 0.1 min(|omega| / 5, 1) - 0.05 |a|^2 / 4``
-(between 0.15 and 1: every step in the air earns something), and ``-10`` on the step that crashes
+``- yaw_weight min(|e_yaw| / pi, 1)`` (``yaw_weight`` 0 by default, at most 0.15; between 0.15 -
+``yaw_weight`` and 1: every step in the air earns something), and ``-10`` on the step that crashes
 (no reward after it): staying up always beats crashing, whatever the errors. ``terminated`` on a crash: below the ground (z < 0), roll or pitch beyond
 ``max_tilt_deg`` (default 90, as flight::CrashLimits), a position error beyond
 ``max_error_m`` (5 m), or a non-finite state. ``truncated`` when the episode's time is up
@@ -110,6 +111,7 @@ class _Batch:
         randomize: Optional[dict] = None,
         latency_s: float = 0.0,
         sensors: Optional[str] = None,
+        yaw_weight: float = 0.0,
     ) -> None:
         if task not in ("hover", "track"):
             raise ValueError(f"`task` = {task!r} is invalid: expected 'hover' or 'track'")
@@ -143,7 +145,8 @@ class _Batch:
         self.core = EnvCore(reference, self.vehicle, n, dt=dt, substep_s=substep_s, action=action,
                             max_tilt_deg=max_tilt_deg, max_error_m=max_error_m,
                             normalize_obs=bool(normalize_obs), wind=wind, randomize=randomize,
-                            latency_s=float(latency_s), sensors=sensors, threads=threads)
+                            latency_s=float(latency_s), yaw_weight=float(yaw_weight), sensors=sensors,
+                            threads=threads)
         self.per_episode_draws = wind is not None or bool(randomize) or sensors is not None
 
     @property
@@ -284,6 +287,7 @@ class QuadEnv(gym.Env):
         randomize: Optional[dict] = None,
         latency_s: float = 0.0,
         sensors: Optional[str] = None,
+        yaw_weight: float = 0.0,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
@@ -291,7 +295,8 @@ class QuadEnv(gym.Env):
             )
         self.render_mode = render_mode
         self._b = _Batch(1, task, vehicle, config, dt, substep_s, action, target, episode_s, init_noise,
-                         max_tilt_deg, max_error_m, wind, None, normalize_obs, randomize, latency_s, sensors)
+                         max_tilt_deg, max_error_m, wind, None, normalize_obs, randomize, latency_s, sensors,
+                         yaw_weight)
         self.observation_space, self.action_space = _spaces(normalize_obs)
         self.task = task
         self._renderer = _Renderer(self._b.ref_p, self._b.vehicle.motor_offset_m)
@@ -373,6 +378,7 @@ class QuadVectorEnv(VectorEnv):
         randomize: Optional[dict] = None,
         latency_s: float = 0.0,
         sensors: Optional[str] = None,
+        yaw_weight: float = 0.0,
     ) -> None:
         # gym.make_vec passes the registration's max_episode_steps: the episode unless episode_s
         # says otherwise (a vector env truncates itself; no TimeLimit wraps it).
@@ -381,7 +387,7 @@ class QuadVectorEnv(VectorEnv):
         self.num_envs = int(num_envs)
         self._b = _Batch(self.num_envs, task, vehicle, config, dt, substep_s, action, target, episode_s,
                          init_noise, max_tilt_deg, max_error_m, wind, threads, normalize_obs, randomize, latency_s,
-                         sensors)
+                         sensors, yaw_weight)
         self.single_observation_space, self.single_action_space = _spaces(normalize_obs)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)

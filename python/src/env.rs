@@ -86,7 +86,7 @@ impl EnvCore {
 impl EnvCore {
     /// `reference`: float64 (steps + 1, 7), per tick position (3), velocity (3), yaw.
     #[new]
-    #[pyo3(signature = (reference, vehicle=None, n=1, dt=0.01, substep_s=1e-3, action="rotor_speeds", max_tilt_deg=90.0, max_error_m=5.0, normalize_obs=false, wind=None, randomize=None, latency_s=0.0, sensors=None, threads=None))]
+    #[pyo3(signature = (reference, vehicle=None, n=1, dt=0.01, substep_s=1e-3, action="rotor_speeds", max_tilt_deg=90.0, max_error_m=5.0, normalize_obs=false, wind=None, randomize=None, latency_s=0.0, yaw_weight=0.0, sensors=None, threads=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -102,6 +102,7 @@ impl EnvCore {
         wind: Option<&Bound<'_, PyAny>>,
         randomize: Option<&Bound<'_, PyDict>>,
         latency_s: f64,
+        yaw_weight: f64,
         sensors: Option<&str>,
         threads: Option<usize>,
     ) -> PyResult<Self> {
@@ -150,6 +151,7 @@ impl EnvCore {
             wind: wind_config(py, wind)?,
             randomize: randomization(py, randomize)?,
             latency_ticks: ticks.round() as usize,
+            yaw_weight,
             sensors,
         };
         let task = Task::new(vehicle_or_paper(vehicle), reference, opts)

@@ -272,3 +272,5 @@ def test_bad_realism_options_are_named():
         QuadEnv("hover", latency_s=0.015)
     with pytest.raises(ValueError, match='`sensors` = "gps" is invalid'):
         QuadEnv("hover", sensors="gps")
+    with pytest.raises(Exception, match="yaw_weight"):
+        QuadEnv("hover", yaw_weight=0.5)

@@ -97,6 +97,25 @@ fn a_wrench_action_of_zero_hovers_and_the_end_is_a_truncation() {
 }
 
 #[test]
+fn the_yaw_weight_charges_the_heading_error_and_nothing_else() {
+    let (plain, yawed) = (
+        task(TaskOptions::default(), 10),
+        task(TaskOptions { yaw_weight: 0.1, ..TaskOptions::default() }, 10),
+    );
+    let reward = |t: &Task, yaw: f64| {
+        let mut ep = Episode::new(t.start());
+        ep.x[idx::EULER + 2] = yaw;
+        t.step(&mut ep, &[0.0; 4]).reward
+    };
+    assert_eq!(reward(&plain, 0.0), reward(&yawed, 0.0), "no heading error, no cost");
+    assert_eq!(reward(&plain, 1.0), reward(&plain, 0.0), "the default reward ignores the heading");
+    let cost = reward(&yawed, 0.0) - reward(&yawed, -std::f64::consts::FRAC_PI_2);
+    assert!((cost - 0.05).abs() < 1e-3, "a quarter turn costs half the weight: {cost}");
+    let wrapped = reward(&yawed, 0.1) - reward(&yawed, 0.1 + 2.0 * std::f64::consts::PI);
+    assert!(wrapped.abs() < 1e-9, "the error is wrapped: {wrapped}");
+}
+
+#[test]
 fn bad_options_are_refused_with_their_names() {
     let bad = TaskOptions { max_tilt_rad: 0.0, max_error_m: f64::NAN, dt: -1.0, ..TaskOptions::default() };
     let e = Task::new(Vehicle::paper(), Reference::hover(Vector3::zeros(), 0), bad).unwrap_err();
@@ -107,6 +126,7 @@ fn bad_options_are_refused_with_their_names() {
         max_error_m: f64::NAN,
         randomize: Randomization { mass: 0.7, motor_time: -0.1, ..Randomization::default() },
         latency_ticks: 1000,
+        yaw_weight: 0.2,
         ..TaskOptions::default()
     };
     let msg =
@@ -118,6 +138,7 @@ fn bad_options_are_refused_with_their_names() {
         "randomize.mass",
         "randomize.motor_time",
         "latency_ticks",
+        "yaw_weight",
     ] {
         assert!(msg.contains(field), "{field} in {msg}");
     }

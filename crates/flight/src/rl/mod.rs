@@ -12,7 +12,8 @@
 //!   wrench (thrust `m g (1 + a_0)`, torques `a_1..3` times `(d m g / 8, d m g / 8, (c / b) m g / 8)`)
 //!   mixed by [`quad_dynamics::Mixer`];
 //! - reward: `1 - 0.5 min(|e_p|, 1) - 0.2 min(|e_v| / 2, 1) - 0.1 min(|omega| / 5, 1)
-//!   - 0.05 |a|^2 / 4` per tick in the air, `-`[`CRASH_PENALTY`] on the tick that crashes;
+//!   - 0.05 |a|^2 / 4 - w_yaw min(|e_yaw| / pi, 1)` per tick in the air (`w_yaw` =
+//!   [`TaskOptions::yaw_weight`], 0 by default), `-`[`CRASH_PENALTY`] on the tick that crashes;
 //! - realism ([`TaskOptions`]): wind with a realisation per episode, the vehicle drawn per episode
 //!   ([`Randomization`]), a latency of whole ticks, and the observation made of an estimate
 //!   instead of the true state: the project's sensors ([`SensorProfile`]: IMU at the tick with
@@ -47,6 +48,7 @@ use std::collections::VecDeque;
 
 use estimator::{Ekf, EkfConfig, EstimatorError};
 use nalgebra::{Vector3, Vector4};
+use quad_dynamics::rotation::wrap_angle;
 use quad_dynamics::sensors::Sensors;
 use quad_dynamics::state::idx;
 use quad_dynamics::{
@@ -209,6 +211,9 @@ pub struct TaskOptions {
     pub randomize: Randomization,
     /// Whole ticks between an action and the tick whose commands it sets (hover commands before).
     pub latency_ticks: usize,
+    /// Weight of the yaw error's cost in the reward, `w_yaw min(|e_yaw| / pi, 1)`, in [0, 0.15]
+    /// (at most 0.15: a tick in the air still earns at least 0, so staying up beats crashing).
+    pub yaw_weight: f64,
     /// The observation's source: `None` the true state; a sensor suite, the estimate of the
     /// error-state EKF matched to it (IMU at the tick; the sensors' noise from the episode's seed).
     pub sensors: Option<SensorProfile>,
@@ -227,6 +232,7 @@ impl Default for TaskOptions {
             wind: WindConfig::None,
             randomize: Randomization::default(),
             latency_ticks: 0,
+            yaw_weight: 0.0,
             sensors: None,
         }
     }
@@ -436,6 +442,12 @@ impl Task {
             "as many of each",
         );
         check(opts.latency_ticks <= 100, "latency_ticks", opts.latency_ticks.to_string(), "0 to 100");
+        check(
+            (0.0..=0.15).contains(&opts.yaw_weight),
+            "yaw_weight",
+            opts.yaw_weight.to_string(),
+            "0 to 0.15",
+        );
         bad.extend(opts.randomize.check());
         if !bad.is_empty() {
             return Err(DynamicsError::InvalidParams(bad));
@@ -551,7 +563,7 @@ impl Task {
         }
         ep.k += 1;
         let x = &ep.x;
-        let (p, v, _) = self.reference_at(ep);
+        let (p, v, yaw_ref) = self.reference_at(ep);
         let failed = ep.failed.is_some() || x.iter().any(|v| !v.is_finite());
         let e_p = x.fixed_rows::<3>(idx::POS) - p;
         let e_v = x.fixed_rows::<3>(idx::VEL) - v;
@@ -575,10 +587,12 @@ impl Task {
         } else {
             let w = x.fixed_rows::<3>(idx::OMEGA).norm();
             let a2: f64 = a.iter().map(|a| a * a).sum();
+            let e_yaw = wrap_angle(x[idx::EULER + 2] - yaw_ref);
             1.0 - 0.5 * e_p.norm().min(1.0)
                 - 0.2 * (e_v.norm() / 2.0).min(1.0)
                 - 0.1 * (w / 5.0).min(1.0)
                 - 0.05 * a2 / 4.0
+                - self.opts.yaw_weight * (e_yaw.abs() / std::f64::consts::PI).min(1.0)
         };
         StepOutcome { reward, terminated: crashed, truncated: ep.k >= self.reference.steps() && !crashed }
     }
