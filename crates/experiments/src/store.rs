@@ -1,9 +1,15 @@
 //! Files that are never seen half-written: a temporary file beside the target, synced, then
-//! renamed over it (a rename within one directory is atomic on POSIX file systems).
+//! renamed over it (a rename within one directory is atomic on POSIX file systems); the kept
+//! records of a resumable study read back ([`read_kept`]), and what stops a study
+//! ([`StudyError`], shared by `quadpinn robust` and `quadpinn learned-mpc`).
 
 use std::io::Write;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
+
+use flight::RunError;
+use flight::conditions::ConditionsError;
+use quad_dynamics::DynamicsError;
 
 /// Writes `path` atomically with `write`, creating its directory. The temporary file is
 /// `.NAME.PID.K.tmp` in the same directory, so that concurrent writers (threads or the processes
@@ -147,4 +153,82 @@ mod tests {
         assert_eq!(names, ["a.json"]);
         std::fs::remove_dir_all(dir).unwrap();
     }
+}
+
+/// What can stop a study of `quadpinn robust` or `quadpinn learned-mpc` (a crashed flight or a
+/// diverged training does not: it is a result).
+#[derive(Debug, thiserror::Error)]
+pub enum StudyError {
+    /// The study file is not valid TOML or has an unknown key or a wrong type.
+    #[error("study file: {0}")]
+    Toml(String),
+    /// A value out of range.
+    #[error("`{name}` = {value} is invalid: expected {expected}")]
+    Invalid {
+        /// Field.
+        name: String,
+        /// Value.
+        value: String,
+        /// Allowed.
+        expected: String,
+    },
+    /// A condition is invalid.
+    #[error("condition `{name}`: {source}")]
+    Condition {
+        /// Its name.
+        name: String,
+        /// Why.
+        source: ConditionsError,
+    },
+    /// The trajectory, controllers or PINN settings are invalid.
+    #[error(transparent)]
+    Run(#[from] RunError),
+    /// A flight could not be set up.
+    #[error(transparent)]
+    Dynamics(#[from] DynamicsError),
+    /// The directory holds another study.
+    #[error("{dir} holds a different study (study.toml differs); use another --out")]
+    DifferentStudy {
+        /// The directory.
+        dir: PathBuf,
+    },
+    /// Finished units exist and `resume` was not asked for.
+    #[error("{dir} already holds {count} {what}; pass --resume to keep them and run the rest")]
+    WouldOverwrite {
+        /// The directory.
+        dir: PathBuf,
+        /// How many.
+        count: usize,
+        /// Of what (`finished flights`, ...).
+        what: &'static str,
+    },
+    /// A record does not parse or does not belong to its file name.
+    #[error("{file}: {message}")]
+    Corrupt {
+        /// The file.
+        file: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+    /// Reading or writing failed.
+    #[error(transparent)]
+    Io(#[from] std::io::Error),
+}
+
+impl From<ReadError> for StudyError {
+    fn from(e: ReadError) -> Self {
+        match e {
+            ReadError::Io(e) => Self::Io(e),
+            ReadError::Corrupt { file, message } => Self::Corrupt { file, message },
+        }
+    }
+}
+
+/// A [`StudyError::Invalid`].
+pub(crate) fn invalid(
+    name: impl Into<String>,
+    value: impl ToString,
+    expected: impl Into<String>,
+) -> StudyError {
+    StudyError::Invalid { name: name.into(), value: value.to_string(), expected: expected.into() }
 }

@@ -136,7 +136,10 @@ fn any_thread_count_gives_the_same_bytes_and_a_study_resumes() {
     assert_eq!(contents(&a), contents(&b));
     // Again without --resume: refused, nothing lost; with it: nothing to fly.
     let err = run(&a, 2, false).unwrap_err();
-    assert!(matches!(err, LearnedError::WouldOverwrite { .. }), "{err}");
+    assert!(
+        matches!(err, LearnedError::Study(experiments::robust::StudyError::WouldOverwrite { .. })),
+        "{err}"
+    );
     let before = contents(&a);
     assert_eq!(run(&a, 2, true).unwrap(), 0);
     assert_eq!(contents(&a), before);

@@ -40,20 +40,18 @@ pub use run::{
     run_study,
 };
 
-use std::path::PathBuf;
-
 use control_pid::RawController;
 use quad_dynamics::params::RawVehicle;
 use quad_dynamics::{DynamicsError, SimOptions, Vehicle, WindConfig};
 use serde::{Deserialize, Serialize};
 
-use flight::conditions::{Conditions, ConditionsConfig, ConditionsError, EstimatorKind, MismatchConfig};
+use flight::conditions::{Conditions, ConditionsConfig, EstimatorKind, MismatchConfig};
 use flight::config::SimConfig;
 use flight::controllers::{bundled_controller, resolve_controller};
 use flight::trajectory::{Path, TrajectoryConfig};
 use flight::{CrashLimits, RunError};
 
-use crate::store::{ReadError, slug};
+use crate::store::{ReadError, StudyError, slug};
 
 /// configs/learned-mpc.toml, compiled in: the default study.
 pub const LEARNED_MPC_TOML: &str = include_str!("../../../../configs/learned-mpc.toml");
@@ -215,7 +213,7 @@ pub struct LearnedConfig {
 impl LearnedConfig {
     /// Parses a study file.
     pub fn from_toml(text: &str) -> Result<Self, LearnedError> {
-        toml::from_str(text).map_err(|e| LearnedError::Toml(e.to_string()))
+        toml::from_str(text).map_err(|e| StudyError::Toml(e.to_string()).into())
     }
 
     /// The resolved study as TOML, as written to `study.toml`.
@@ -224,36 +222,13 @@ impl LearnedConfig {
     }
 }
 
-/// What can stop the study (a crashed held-out flight does not: it is a result).
+/// What can stop the study (a crashed held-out flight does not: it is a result): what stops any
+/// study ([`StudyError`]), and the learned loop's own failures.
 #[derive(Debug, thiserror::Error)]
 pub enum LearnedError {
-    /// Not valid TOML, an unknown key or a wrong type.
-    #[error("study file: {0}")]
-    Toml(String),
-    /// A value out of range.
-    #[error("`{name}` = {value} is invalid: expected {expected}")]
-    Invalid {
-        /// Field.
-        name: String,
-        /// Value.
-        value: String,
-        /// Allowed.
-        expected: String,
-    },
-    /// A condition is invalid.
-    #[error("condition `{name}`: {source}")]
-    Condition {
-        /// Its name.
-        name: String,
-        /// Why.
-        source: ConditionsError,
-    },
-    /// A trajectory or controller is invalid.
+    /// The study file, its directory or a flight's set-up.
     #[error(transparent)]
-    Run(#[from] RunError),
-    /// A flight could not be set up.
-    #[error(transparent)]
-    Dynamics(#[from] DynamicsError),
+    Study(#[from] StudyError),
     /// A training flight crashed: its log would not be a flight.
     #[error(
         "training flight `{name}` crashed at {t_s:.2} s ({reason}): choose another [train] controller or trajectory"
@@ -272,46 +247,22 @@ pub enum LearnedError {
     /// A log could not be written.
     #[error("flight log: {0}")]
     Log(#[from] flightlog::FlightLogError),
-    /// The directory holds another study.
-    #[error("{dir} holds a different study (study.toml differs); use another --out")]
-    DifferentStudy {
-        /// The directory.
-        dir: PathBuf,
-    },
-    /// Finished flights exist and `resume` was not asked for.
-    #[error(
-        "{dir} already holds {count} finished flights or logs; pass --resume to keep them and run the rest"
-    )]
-    WouldOverwrite {
-        /// The directory.
-        dir: PathBuf,
-        /// How many.
-        count: usize,
-    },
-    /// A record does not parse or does not belong to its file name.
-    #[error("{file}: {message}")]
-    Corrupt {
-        /// The file.
-        file: PathBuf,
-        /// What is wrong.
-        message: String,
-    },
-    /// Reading or writing failed.
-    #[error(transparent)]
-    Io(#[from] std::io::Error),
 }
 
-impl From<ReadError> for LearnedError {
-    fn from(e: ReadError) -> Self {
-        match e {
-            ReadError::Io(e) => Self::Io(e),
-            ReadError::Corrupt { file, message } => Self::Corrupt { file, message },
+/// The errors a study's steps raise, as [`LearnedError::Study`].
+macro_rules! through_study_error {
+    ($($t:ty),*) => {$(
+        impl From<$t> for LearnedError {
+            fn from(e: $t) -> Self {
+                Self::Study(e.into())
+            }
         }
-    }
+    )*};
 }
+through_study_error!(ReadError, RunError, DynamicsError, std::io::Error);
 
 fn invalid(name: impl Into<String>, value: impl ToString, expected: impl Into<String>) -> LearnedError {
-    LearnedError::Invalid { name: name.into(), value: value.to_string(), expected: expected.into() }
+    crate::store::invalid(name, value, expected).into()
 }
 
 /// One held-out flight.
@@ -413,7 +364,7 @@ impl LearnedStudy {
             let cfg =
                 ConditionsConfig { name: name.to_string(), mismatch: config.truth.clone(), ..cfg.clone() };
             let mut c = Conditions::new(cfg, &sim, vehicle)
-                .map_err(|source| LearnedError::Condition { name: name.to_string(), source })?;
+                .map_err(|source| StudyError::Condition { name: name.to_string(), source })?;
             c.crash = t.crash;
             Ok(c)
         };

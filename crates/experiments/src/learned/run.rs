@@ -20,7 +20,10 @@ use sysid::{
 use flight::{Crash, CrashReason, Flight, Metrics, fly_in};
 
 use crate::robust::FlightOutcome;
-use crate::store::{Kept, json, json_files, read_json, read_kept, slug, write_bytes};
+use crate::store::{Kept, StudyError, json, json_files, read_json, read_kept, slug, write_bytes};
+
+/// What the study's kept records are, in its would-overwrite error.
+const WHAT: &str = "finished flights or logs";
 
 use super::{
     LOG_VBAT_V, LearnedConfig, LearnedError, LearnedStudy, LoopController, LoopUnit, MpcModel, invalid,
@@ -171,7 +174,7 @@ fn fly_logs(
     let todo: Vec<_> = study.train_paths.iter().filter(|p| !log_file(&opts.out, &p.name).exists()).collect();
     let kept = study.train_paths.len() - todo.len();
     if kept > 0 && !opts.resume {
-        return Err(LearnedError::WouldOverwrite { dir: opts.out.clone(), count: kept });
+        return Err(StudyError::WouldOverwrite { dir: opts.out.clone(), count: kept, what: WHAT }.into());
     }
     progress(LearnedEvent::Logs { todo: todo.len(), kept });
     let seed = study.config.train.seed;
@@ -359,7 +362,7 @@ pub fn logs_and_models(
 /// Writes `text` to `file`, or checks that the file already holds it.
 fn keep_same(file: &FsPath, text: &str, dir: &FsPath) -> Result<(), LearnedError> {
     match std::fs::read_to_string(file) {
-        Ok(old) if old != text => Err(LearnedError::DifferentStudy { dir: dir.to_path_buf() }),
+        Ok(old) if old != text => Err(StudyError::DifferentStudy { dir: dir.to_path_buf() }.into()),
         Ok(_) => Ok(()),
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(write_bytes(file, text.as_bytes())?),
         Err(e) => Err(e.into()),
@@ -401,10 +404,11 @@ pub fn run_study(
             match read_kept::<LoopRecord>(&file, opts.resume)? {
                 Kept::Record(r) if r.id == id && r.controller == unit.controller => {}
                 Kept::Record(r) => {
-                    return Err(LearnedError::Corrupt {
+                    return Err(StudyError::Corrupt {
                         file,
                         message: format!("holds {} / {:?}, not {id}", r.id, r.controller),
-                    });
+                    }
+                    .into());
                 }
                 Kept::SetAside { file, message } => {
                     progress(LearnedEvent::SetAside { file, message });
@@ -414,7 +418,7 @@ pub fn run_study(
         }
         let skipped = units.len() - todo.len();
         if skipped > 0 && !opts.resume {
-            return Err(LearnedError::WouldOverwrite { dir: out.clone(), count: skipped });
+            return Err(StudyError::WouldOverwrite { dir: out.clone(), count: skipped, what: WHAT }.into());
         }
         progress(LearnedEvent::Flights { todo: todo.len(), skipped });
         let flown = todo

@@ -197,7 +197,11 @@ pub fn run_study(
     }
     let skipped = study.units().len() - todo.len();
     if skipped > 0 && !opts.resume {
-        return Err(StudyError::WouldOverwrite { dir: out.clone(), count: skipped });
+        return Err(StudyError::WouldOverwrite {
+            dir: out.clone(),
+            count: skipped,
+            what: "finished flights",
+        });
     }
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(opts.jobs.max(1))
