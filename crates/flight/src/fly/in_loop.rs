@@ -143,6 +143,11 @@ impl Running {
         self.filter.state_vector()
     }
 
+    /// The estimate as a plant state vector (what the last tick returned).
+    pub(crate) fn estimate(&self) -> StateVector {
+        self.filter.state_vector()
+    }
+
     /// Whether the filter's estimate was healthy at the last tick (`estimator::Ekf::is_healthy`).
     pub(crate) fn is_healthy(&self) -> bool {
         self.healthy

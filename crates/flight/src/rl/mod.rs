@@ -260,12 +260,10 @@ pub struct Episode {
     sensing: Option<Box<Sensing>>,
 }
 
-/// An episode's estimator: the sensors' and filter's state, the estimate at the episode's tick
-/// and the predicted rotor speeds.
+/// An episode's estimator (the sensors' and filter's state) and the predicted rotor speeds.
 #[derive(Debug, Clone)]
 struct Sensing {
     running: Running,
-    estimate: StateVector,
     rotors: [f64; 4],
 }
 
@@ -287,8 +285,8 @@ impl Episode {
     }
 
     /// The estimate the observation is made of at the episode's tick, when the task observes one.
-    pub fn estimate(&self) -> Option<&StateVector> {
-        self.sensing.as_ref().map(|s| &s.estimate)
+    pub fn estimate(&self) -> Option<StateVector> {
+        self.sensing.as_ref().map(|s| s.running.estimate())
     }
 
     /// The vehicle this episode flies, if it was randomised.
@@ -508,8 +506,8 @@ impl Task {
             let mut running = il.start(seed, &x, plant.vehicle().gravity);
             let acting = [0, 1, 2, 3].map(|i| x[idx::ROTOR + i]);
             let wind = ep.wind.as_ref().unwrap_or(&Wind::None);
-            let estimate = running.tick(il, &Tick::new(0.0, &x, plant, wind, &acting));
-            ep.sensing = Some(Box::new(Sensing { running, estimate, rotors: [self.actuation.hover; 4] }));
+            running.tick(il, &Tick::new(0.0, &x, plant, wind, &acting));
+            ep.sensing = Some(Box::new(Sensing { running, rotors: [self.actuation.hover; 4] }));
         }
         ep
     }
@@ -555,7 +553,7 @@ impl Task {
                 Ok(()) => {
                     if let (Some(il), Some(s)) = (&self.in_loop, ep.sensing.as_deref_mut()) {
                         let wind = ep.wind.as_ref().unwrap_or(&Wind::None);
-                        s.estimate = s.running.tick(il, &Tick::new(t1, &ep.x, plant, wind, &u));
+                        s.running.tick(il, &Tick::new(t1, &ep.x, plant, wind, &u));
                         self.actuation.predict_rotors(&mut s.rotors, &sent, t1 - t0);
                     }
                 }
@@ -601,11 +599,21 @@ impl Task {
     /// estimate with the predicted rotors when the task observes one.
     pub fn observe(&self, ep: &Episode, out: &mut [f32; OBS_DIM]) {
         let (p, v, yaw) = self.reference_at(ep);
-        let (x, rotors) = match &ep.sensing {
-            Some(s) => (&s.estimate, s.rotors),
-            None => (&ep.x, [0, 1, 2, 3].map(|i| ep.x[idx::ROTOR + i])),
-        };
-        self.actuation.observe(x, &rotors, &p, &v, yaw, self.opts.normalize_obs, out);
+        match &ep.sensing {
+            Some(s) => self.actuation.observe(
+                &s.running.estimate(),
+                &s.rotors,
+                &p,
+                &v,
+                yaw,
+                self.opts.normalize_obs,
+                out,
+            ),
+            None => {
+                let rotors = [0, 1, 2, 3].map(|i| ep.x[idx::ROTOR + i]);
+                self.actuation.observe(&ep.x, &rotors, &p, &v, yaw, self.opts.normalize_obs, out)
+            }
+        }
     }
 
     /// The distance of `ep` from the reference at its tick, m (infinite when not finite).
