@@ -101,7 +101,9 @@ class Sim:
     sub-steps of at most `substep_s`). `wind`: a [conditions.wind] dict, e.g.
     {"kind": "dryden", "severity": "light"}, drawn from `seed`. `randomize`: {"mass": 0.2,
     "inertia": 0.2, "thrust": 0.1, "motor_time": 0.5}, the vehicle's factors drawn uniformly in
-    [1 - r, 1 + r] from `seed` (flight::rl::Randomization)."""
+    [1 - r, 1 + r] from `seed` (flight::rl::Randomization). `sensors`: "indoor" or "outdoor",
+    the project's sensors (IMU at `dt`) into its EKF, noise from `seed`: `estimate` after each
+    step and reset (the true state is still `step`'s return)."""
 
     def __init__(
         self,
@@ -114,6 +116,7 @@ class Sim:
         wind_duration_s: float = 60.0,
         state: Optional[ArrayLike] = None,
         randomize: Optional[Mapping[str, float]] = None,
+        sensors: Optional[str] = None,
     ) -> None: ...
     def reset(self, state: Optional[ArrayLike] = None) -> FloatArray:
         """Back to `state` (default: a hover at the origin) at t = 0."""
@@ -122,6 +125,9 @@ class Sim:
         Raises SimulationError if the state stops being finite."""
     @property
     def state(self) -> FloatArray: ...
+    @property
+    def estimate(self) -> Optional[FloatArray]:
+        """With `sensors`, the EKF's estimate (20,; rotor entries 0), else None."""
     @property
     def time(self) -> float: ...
     @property
@@ -132,7 +138,8 @@ class BatchSim:
     global one), the GIL released; the same bits as `Sim` for each vehicle, whatever the
     thread count. A vehicle whose state stops being finite is frozen and flagged in `failed`.
     Vehicle i is `Sim(seed=seed + i, ...)`'s with `randomize` (its own vehicle) and, with
-    `wind_per_vehicle=True`, its own wind realisation (else one realisation for all)."""
+    `wind_per_vehicle=True`, its own wind realisation (else one realisation for all), and with
+    `sensors` its own sensor noise (`estimates`; `step(dt=...)` cannot change the period then)."""
 
     def __init__(
         self,
@@ -147,6 +154,7 @@ class BatchSim:
         threads: Optional[int] = None,
         wind_per_vehicle: bool = False,
         randomize: Optional[Mapping[str, float]] = None,
+        sensors: Optional[str] = None,
     ) -> None: ...
     def __len__(self) -> int: ...
     def reset(self, states: Optional[FloatArray] = None, env_ids: Optional[Sequence[int]] = None) -> FloatArray:
@@ -158,6 +166,9 @@ class BatchSim:
         TypeError for another dtype, ValueError for a wrong shape or a non-finite value."""
     @property
     def states(self) -> FloatArray: ...
+    @property
+    def estimates(self) -> Optional[FloatArray]:
+        """With `sensors`, the (B, 20) EKF estimates, else None."""
     @property
     def failed(self) -> npt.NDArray[np.bool_]: ...
     def failure(self, i: int) -> Optional[str]:
@@ -186,14 +197,17 @@ class EnvCore:
         max_error_m: float = 5.0,
         normalize_obs: bool = False,
         wind: Optional[Mapping[str, Any]] = None,
-        seed: int = 0,
-        wind_duration_s: float = 60.0,
+        randomize: Optional[Mapping[str, float]] = None,
+        latency_s: float = 0.0,
+        yaw_weight: float = 0.0,
+        sensors: Optional[str] = None,
         threads: Optional[int] = None,
     ) -> None:
         """`reference`: float64 (steps + 1, 7), per tick position, velocity, yaw."""
     def __len__(self) -> int: ...
-    def reset(self, states: FloatArray, env_ids: Sequence[int]) -> None:
-        """Restarts the vehicles env_ids from states (len(env_ids), 20) at t = 0."""
+    def reset(self, states: FloatArray, env_ids: Sequence[int], seeds: Sequence[int]) -> None:
+        """Restarts the vehicles env_ids from states (len(env_ids), 20) at t = 0, each episode's
+        randomised vehicle, wind realisation, latency and sensor noise drawn from its seed."""
     def step(self, actions: FloatArray) -> tuple[npt.NDArray[np.float32], FloatArray, npt.NDArray[np.bool_], npt.NDArray[np.bool_]]:
         """One tick of every vehicle (actions float64 (B, 4)): observations, rewards, terminated, truncated."""
     def step_one(self, action: Any) -> tuple[npt.NDArray[np.float32], float, bool, bool, dict[str, Any]]:

@@ -4,7 +4,6 @@
 //! many step on a rayon pool with the GIL released, as `BatchSim` does. Each episode draws its
 //! own wind realisation, randomised vehicle and sensor noise from the seed its reset is given.
 
-use flight::conditions::SensorProfile;
 use flight::rl::{ActionMode, Episode, OBS_DIM, Reference, StepOutcome, Task, TaskOptions};
 use nalgebra::Vector3;
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayDyn, PyArrayMethods};
@@ -15,7 +14,9 @@ use quad_dynamics::{STATE_DIM, StateVector};
 use rayon::prelude::*;
 
 use crate::convert::{dynamics_error, type_name, with_f64_values};
-use crate::plant::{PyVehicle, check_count, pool_of, randomization, vehicle_or_paper, wind_config};
+use crate::plant::{
+    PyVehicle, check_count, pool_of, randomization, sensor_profile, vehicle_or_paper, wind_config,
+};
 
 /// Vehicles below which a step stays on the calling thread (and keeps the GIL).
 const MIN_PARALLEL: usize = 128;
@@ -116,16 +117,7 @@ impl EnvCore {
                 )));
             }
         };
-        let sensors = match sensors {
-            None => None,
-            Some("indoor") => Some(SensorProfile::Indoor),
-            Some("outdoor") => Some(SensorProfile::Outdoor),
-            Some(other) => {
-                return Err(PyValueError::new_err(format!(
-                    "`sensors` = {other:?} is invalid: expected None (the true state), 'indoor' or 'outdoor'"
-                )));
-            }
-        };
+        let sensors = sensor_profile(sensors)?;
         let reference = with_f64_values(reference, "reference", 2, Some(7), |v, _| {
             let rows = v.chunks_exact(7);
             Ok(Reference {

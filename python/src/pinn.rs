@@ -319,7 +319,9 @@ pub fn train_pinn<'py>(
     let best = trained.best();
     let lbfgs = match &trained.refined {
         None => None,
-        Some(Ok(Refined { outcome: res, .. })) => Some((Some(res.iterations), res.evaluations, res.stop.clone())),
+        Some(Ok(Refined { outcome: res, .. })) => {
+            Some((Some(res.iterations), res.evaluations, res.stop.clone()))
+        }
         Some(Err(e)) => Some((None, 0, format!("not run ({e}): the optimizer's weights"))),
     };
     let text = trained.weights_text();

@@ -3,17 +3,19 @@
 //! vehicle) and `BatchSim` (B vehicles on a rayon pool with the GIL released), both stepping with
 //! `quad_dynamics::integrate_held`, the tick-to-tick integration of `simulate`.
 
+use flight::InLoopState;
+use flight::conditions::{InLoop, SensorProfile};
+use flight::rl::Randomization;
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
+use quad_dynamics::DynamicsError;
 use quad_dynamics::state::idx;
 use quad_dynamics::{
     AnyIntegrator, DormandPrince, Euler, IntegratorMemory, Quadcopter, Rk4, RotorSchedule, STATE_DIM,
-    SimOptions, StateVector, Trajectory, Wind, WindConfig, integrate_held,
+    SimOptions, StateVector, Tick, Trajectory, Wind, WindConfig, integrate_held,
 };
-use flight::rl::Randomization;
-use quad_dynamics::DynamicsError;
 use rayon::prelude::*;
 
 use crate::convert::{
@@ -296,12 +298,14 @@ pub fn simulate<'py>(
     trajectory_dict(py, &traj)
 }
 
-/// What every vehicle of a step-by-step simulator shares: the plant, the integrator, the air.
+/// What every vehicle of a step-by-step simulator shares: the plant, the integrator, the air,
+/// the sensors and filter (`sensors`).
 struct Core {
     plant: Quadcopter,
     integrator: AnyIntegrator,
     wind: Wind,
     substep_s: f64,
+    in_loop: Option<InLoop>,
 }
 
 /// One vehicle of a step-by-step simulator. Its time after `j` steps of the current period is
@@ -318,16 +322,31 @@ struct Env {
     plant: Option<Box<Quadcopter>>,
     /// Its own wind realisation (`wind_per_vehicle`), else the simulator's.
     wind: Option<Wind>,
+    /// The seed of its sensors' noise.
+    seed: u64,
+    /// Its sensors' and filter's state (`sensors`).
+    sensing: Option<Box<InLoopState>>,
 }
 
 impl Env {
-    fn new(x: StateVector) -> Self {
-        Self { x, t0: 0.0, j: 0, memory: IntegratorMemory::default(), failed: None, plant: None, wind: None }
+    fn new(x: StateVector, seed: u64) -> Self {
+        Self {
+            x,
+            t0: 0.0,
+            j: 0,
+            memory: IntegratorMemory::default(),
+            failed: None,
+            plant: None,
+            wind: None,
+            seed,
+            sensing: None,
+        }
     }
 
-    /// Back to `x` at t = 0, its own vehicle and wind kept.
+    /// Back to `x` at t = 0, its own vehicle, wind and seed kept (the sensors start again from
+    /// the seed: [`Core::start_sensing`]).
     fn restart(&mut self, x: StateVector) {
-        *self = Self { plant: self.plant.take(), wind: self.wind.take(), ..Self::new(x) };
+        *self = Self { plant: self.plant.take(), wind: self.wind.take(), ..Self::new(x, self.seed) };
     }
 
     fn time(&self, hz: f64) -> f64 {
@@ -336,6 +355,19 @@ impl Env {
 }
 
 impl Core {
+    /// Starts `env`'s sensors and filter at its state (their first sample at t = 0, under the
+    /// state's rotor speeds), when the simulator has sensors.
+    fn start_sensing(&self, env: &mut Env) {
+        if let Some(il) = &self.in_loop {
+            let plant = env.plant.as_deref().unwrap_or(&self.plant);
+            let mut s = il.start(env.seed, &env.x, plant.vehicle().gravity);
+            let acting = [0, 1, 2, 3].map(|i| env.x[idx::ROTOR + i]);
+            let wind = env.wind.as_ref().unwrap_or(&self.wind);
+            s.tick(il, &Tick::new(env.t0, &env.x, plant, wind, &acting));
+            env.sensing = Some(Box::new(s));
+        }
+    }
+
     /// One tick with `cmd` held: what `simulate` does between two ticks without latency.
     fn step(&self, env: &mut Env, cmd: &[f64], hz: f64) {
         if env.failed.is_some() {
@@ -343,10 +375,12 @@ impl Core {
         }
         let (t0, t1) = (env.t0 + env.j as f64 / hz, env.t0 + (env.j + 1) as f64 / hz);
         let u = [cmd[0], cmd[1], cmd[2], cmd[3]];
+        let plant = env.plant.as_deref().unwrap_or(&self.plant);
+        let wind = env.wind.as_ref().unwrap_or(&self.wind);
         let r = integrate_held(
-            env.plant.as_deref().unwrap_or(&self.plant),
+            plant,
             &self.integrator,
-            env.wind.as_ref().unwrap_or(&self.wind),
+            wind,
             &mut env.x,
             t0,
             t1,
@@ -355,8 +389,13 @@ impl Core {
             &mut env.memory,
         );
         env.j += 1;
-        if let Err(e) = r {
-            env.failed = Some(e.to_string());
+        match r {
+            Err(e) => env.failed = Some(e.to_string()),
+            Ok(()) => {
+                if let (Some(il), Some(s)) = (&self.in_loop, env.sensing.as_deref_mut()) {
+                    s.tick(il, &Tick::new(t1, &env.x, plant, wind, &u));
+                }
+            }
         }
     }
 }
@@ -386,7 +425,10 @@ pub(crate) fn randomization(py: Python<'_>, d: Option<&Bound<'_, PyDict>>) -> Py
             }
         };
         *slot = v.extract().map_err(|_| {
-            PyTypeError::new_err(format!("`randomize.{key}` must be a float, got {}", crate::convert::type_name(&v)))
+            PyTypeError::new_err(format!(
+                "`randomize.{key}` must be a float, got {}",
+                crate::convert::type_name(&v)
+            ))
         })?;
     }
     let bad = r.check();
@@ -400,6 +442,18 @@ pub(crate) fn randomization(py: Python<'_>, d: Option<&Bound<'_, PyDict>>) -> Py
 pub(crate) fn wind_config(py: Python<'_>, wind: Option<&Bound<'_, PyAny>>) -> PyResult<WindConfig> {
     let Some(w) = wind else { return Ok(WindConfig::None) };
     to_toml(w, "wind")?.try_into().map_err(|e| config_error(py, "wind", e, &[]))
+}
+
+/// The `sensors` option: None (the true state), "indoor" or "outdoor".
+pub(crate) fn sensor_profile(sensors: Option<&str>) -> PyResult<Option<SensorProfile>> {
+    match sensors {
+        None => Ok(None),
+        Some("indoor") => Ok(Some(SensorProfile::Indoor)),
+        Some("outdoor") => Ok(Some(SensorProfile::Outdoor)),
+        Some(other) => Err(PyValueError::new_err(format!(
+            "`sensors` = {other:?} is invalid: expected None (the true state), 'indoor' or 'outdoor'"
+        ))),
+    }
 }
 
 /// Checks the tick period and sub-step of a step-by-step simulator.
@@ -417,13 +471,19 @@ fn core_of(
     wind: Option<&Bound<'_, PyAny>>,
     seed: u64,
     wind_duration_s: f64,
+    sensors: Option<&str>,
 ) -> PyResult<Core> {
     check_rates(py, dt, substep_s)?;
+    let in_loop = sensor_profile(sensors)?
+        .map(|p| InLoop::matched(p, 1.0 / dt, vehicle.gravity))
+        .transpose()
+        .map_err(|e| dynamics_error(py, "sensors", e))?;
     Ok(Core {
         plant: Quadcopter::new(vehicle.clone()),
         integrator: self::integrator(py, integrator, 1e-9)?,
         wind: wind_from(py, wind, seed, wind_duration_s)?,
         substep_s,
+        in_loop,
     })
 }
 
@@ -443,7 +503,7 @@ pub struct Sim {
 #[pymethods]
 impl Sim {
     #[new]
-    #[pyo3(signature = (vehicle=None, dt=0.005, substep_s=1e-3, integrator="rk4", wind=None, seed=0, wind_duration_s=60.0, state=None, randomize=None))]
+    #[pyo3(signature = (vehicle=None, dt=0.005, substep_s=1e-3, integrator="rk4", wind=None, seed=0, wind_duration_s=60.0, state=None, randomize=None, sensors=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -456,16 +516,19 @@ impl Sim {
         wind_duration_s: f64,
         state: Option<&Bound<'_, PyAny>>,
         randomize: Option<&Bound<'_, PyDict>>,
+        sensors: Option<&str>,
     ) -> PyResult<Self> {
         // A randomised vehicle is the one simulated (drawn from `seed`).
         let nominal = vehicle_or_paper(vehicle);
         let vehicle = randomization(py, randomize)?.draw(&nominal, seed).unwrap_or(nominal);
-        let core = core_of(py, &vehicle, dt, substep_s, integrator, wind, seed, wind_duration_s)?;
+        let core = core_of(py, &vehicle, dt, substep_s, integrator, wind, seed, wind_duration_s, sensors)?;
         let x = match state {
             Some(s) => state_from(s, "state")?,
             None => core.plant.hover_state(nalgebra::Vector3::zeros()),
         };
-        Ok(Self { core, env: Env::new(x), hz: 1.0 / dt })
+        let mut env = Env::new(x, seed);
+        core.start_sensing(&mut env);
+        Ok(Self { core, env, hz: 1.0 / dt })
     }
 
     /// Back to `state` (20 floats; default: a hover at the origin) at t = 0.
@@ -480,6 +543,7 @@ impl Sim {
             None => self.core.plant.hover_state(nalgebra::Vector3::zeros()),
         };
         self.env.restart(x);
+        self.core.start_sensing(&mut self.env);
         Ok(self.env.x.as_slice().to_vec().into_pyarray(py))
     }
 
@@ -507,6 +571,12 @@ impl Sim {
     #[getter]
     fn state<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
         PyArray1::from_slice(py, self.env.x.as_slice())
+    }
+
+    /// With `sensors`, the EKF's estimate of the state (20 floats; its rotor entries 0), else None.
+    #[getter]
+    fn estimate<'py>(&self, py: Python<'py>) -> Option<Bound<'py, PyArray1<f64>>> {
+        self.env.sensing.as_ref().map(|s| PyArray1::from_slice(py, s.estimate().as_slice()))
     }
 
     /// The time, s.
@@ -581,7 +651,7 @@ impl BatchSim {
 #[pymethods]
 impl BatchSim {
     #[new]
-    #[pyo3(signature = (vehicle=None, n=1, dt=0.005, substep_s=1e-3, integrator="rk4", wind=None, seed=0, wind_duration_s=60.0, threads=None, wind_per_vehicle=false, randomize=None))]
+    #[pyo3(signature = (vehicle=None, n=1, dt=0.005, substep_s=1e-3, integrator="rk4", wind=None, seed=0, wind_duration_s=60.0, threads=None, wind_per_vehicle=false, randomize=None, sensors=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -596,24 +666,26 @@ impl BatchSim {
         threads: Option<usize>,
         wind_per_vehicle: bool,
         randomize: Option<&Bound<'_, PyDict>>,
+        sensors: Option<&str>,
     ) -> PyResult<Self> {
         check_count(py, n)?;
         let vehicle = vehicle_or_paper(vehicle);
-        let core = core_of(py, &vehicle, dt, substep_s, integrator, wind, seed, wind_duration_s)?;
+        let core = core_of(py, &vehicle, dt, substep_s, integrator, wind, seed, wind_duration_s, sensors)?;
         let x = core.plant.hover_state(nalgebra::Vector3::zeros());
         let pool = pool_of(py, threads)?;
-        let mut envs = vec![Env::new(x); n];
-        // Vehicle i: its own draw of the vehicle and of the wind from seed + i.
+        // Vehicle i: its own draw of the vehicle, of the wind and of the sensors' noise from seed + i.
+        let mut envs: Vec<Env> = (0..n).map(|i| Env::new(x, seed.wrapping_add(i as u64))).collect();
         let r = randomization(py, randomize)?;
         let cfg = wind_config(py, wind)?;
-        for (i, e) in envs.iter_mut().enumerate() {
-            let s = seed.wrapping_add(i as u64);
-            e.plant = r.draw(core.plant.vehicle(), s).map(|v| Box::new(Quadcopter::new(v)));
+        for e in envs.iter_mut() {
+            e.plant = r.draw(core.plant.vehicle(), e.seed).map(|v| Box::new(Quadcopter::new(v)));
             if wind_per_vehicle {
                 e.wind = Some(
-                    flight::conditions::wind_of(&cfg, s, wind_duration_s).map_err(|e| dynamics_error(py, "wind", e))?,
+                    flight::conditions::wind_of(&cfg, e.seed, wind_duration_s)
+                        .map_err(|e| dynamics_error(py, "wind", e))?,
                 );
             }
+            core.start_sensing(e);
         }
         Ok(Self { core, envs, hz: 1.0 / dt, pool })
     }
@@ -651,6 +723,7 @@ impl BatchSim {
         };
         for (&i, x) in ids.iter().zip(xs) {
             self.envs[i].restart(x);
+            self.core.start_sensing(&mut self.envs[i]);
         }
         self.states_array(py)
     }
@@ -671,6 +744,12 @@ impl BatchSim {
             && 1.0 / dt != self.hz
         {
             check_rates(py, dt, self.core.substep_s)?;
+            if self.core.in_loop.is_some() {
+                return Err(PyValueError::new_err(format!(
+                    "`dt` = {dt} is invalid with `sensors`: the IMU runs at the constructor's dt ({} s)",
+                    1.0 / self.hz
+                )));
+            }
             // A new period: every vehicle's time goes on from where it is.
             let hz = self.hz;
             for e in &mut self.envs {
@@ -709,7 +788,9 @@ impl BatchSim {
             if n < MIN_PER_TASK {
                 // Too few for a task of their own: on this thread, with the GIL (no hand-off to
                 // a pool and back per step).
-                for ((e, u), o) in envs.iter_mut().zip(cmds.chunks_exact(4)).zip(out_slice.chunks_exact_mut(STATE_DIM)) {
+                for ((e, u), o) in
+                    envs.iter_mut().zip(cmds.chunks_exact(4)).zip(out_slice.chunks_exact_mut(STATE_DIM))
+                {
                     core.step(e, u, hz);
                     o.copy_from_slice(e.x.as_slice());
                 }
@@ -741,6 +822,20 @@ impl BatchSim {
     #[getter]
     fn states<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
         self.states_array(py)
+    }
+
+    /// With `sensors`, the (B, 20) EKF estimates of the states (rotor entries 0), else None.
+    #[getter]
+    fn estimates<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyArray2<f64>>>> {
+        if self.core.in_loop.is_none() {
+            return Ok(None);
+        }
+        let v: Vec<f64> = self
+            .envs
+            .iter()
+            .flat_map(|e| e.sensing.as_ref().expect("started").estimate().iter().copied().collect::<Vec<_>>())
+            .collect();
+        v.into_pyarray(py).reshape([self.envs.len(), STATE_DIM]).map(Some)
     }
 
     /// Whether each vehicle's simulation stopped (its state stopped being finite), (B,) bool.

@@ -126,3 +126,35 @@ def test_each_batch_vehicle_can_have_its_own_vehicle_and_wind():
     assert np.array_equal(ys[0], ys[1])
     with pytest.raises(q.ConfigError, match="randomize.thrust"):
         q.Sim(v, randomize={"thrust": 2.0})
+
+
+def test_the_simulators_can_carry_the_ekf_on_their_sensors():
+    # Vehicle i of the batch has the sensor noise of Sim(seed=seed + i): the same estimates.
+    v = q.Vehicle.paper()
+    x0 = v.hover_state((0.0, 0.0, 1.5))
+    u = np.full((3, 4), v.hover_speed)
+    b = q.BatchSim(v, 3, dt=0.005, seed=5, sensors="indoor")
+    b.reset(np.tile(x0, (3, 1)))
+    singles = [q.Sim(v, dt=0.005, seed=5 + i, state=x0, sensors="indoor") for i in range(3)]
+    assert np.array_equal(b.estimates[0], singles[0].estimate)
+    for _ in range(200):
+        xs = b.step(u)
+        for s in singles:
+            s.step(u[0])
+    est = b.estimates
+    for i, s in enumerate(singles):
+        assert np.array_equal(est[i], s.estimate)
+        assert np.array_equal(xs[i], s.state), "the sensors do not change the flight"
+    miss = np.linalg.norm(est[:, 0:3] - xs[:, 0:3], axis=1)
+    assert np.all((miss > 0) & (miss < 0.01)), miss
+    assert not np.array_equal(est[0], est[1]), "each vehicle its own noise"
+    # A reset starts the filter again from the seed: the same estimates again.
+    singles[0].reset(x0)
+    for _ in range(200):
+        singles[0].step(u[0])
+    assert np.array_equal(singles[0].estimate, est[0])
+    assert q.Sim(v).estimate is None and q.BatchSim(v, 2).estimates is None
+    with pytest.raises(ValueError, match="`sensors` = \"gps\""):
+        q.Sim(v, sensors="gps")
+    with pytest.raises(ValueError, match="with `sensors`"):
+        b.step(u, dt=0.01)

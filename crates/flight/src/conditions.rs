@@ -186,6 +186,25 @@ pub struct InLoop {
     pub failsafe: Option<(control_pid::Landing, f64)>,
 }
 
+impl InLoop {
+    /// The sensors of `profile` with the IMU at `tick_hz` and the EKF matched to their noise, no
+    /// failsafe: what `estimator = "ekf"` with `sensors = profile` flies by default.
+    ///
+    /// # Errors
+    /// A tick rate the IMU cannot run at (`sensors.imu_rate_hz`).
+    pub fn matched(
+        profile: SensorProfile,
+        tick_hz: f64,
+        gravity_m_s2: f64,
+    ) -> Result<Self, quad_dynamics::DynamicsError> {
+        let models = ConditionsConfig { sensors: profile, ..ConditionsConfig::default() }.sensor_models();
+        let ekf = Ekf::new(EkfConfig::matched(&models, gravity_m_s2)).map_err(
+            |estimator::EstimatorError::InvalidParams(v)| quad_dynamics::DynamicsError::InvalidParams(v),
+        )?;
+        Ok(Self { sensors: Sensors::new(&models, tick_hz)?, ekf, failsafe: None })
+    }
+}
+
 /// Validated conditions: everything of a flight but its seed. The default is the ideal world.
 #[derive(Debug, Clone, Default)]
 pub struct Conditions {

@@ -47,7 +47,7 @@ pub mod trajectory;
 
 pub use error::{ReplayError, RunError};
 pub use fly::{
-    AXES, AxisErrors, Crash, CrashLimits, CrashReason, EstimationErrors, Flight, Metrics, Perturbation,
-    RotorUse, Tracker, desired_at, fly, fly_controller, fly_controller_in, fly_in, fly_stepped, fly_with,
-    is_clean,
+    AXES, AxisErrors, Crash, CrashLimits, CrashReason, EstimationErrors, Flight, InLoopState, Metrics,
+    Perturbation, RotorUse, Tracker, desired_at, fly, fly_controller, fly_controller_in, fly_in, fly_stepped,
+    fly_with, is_clean,
 };

@@ -50,9 +50,10 @@ pub struct EstimationErrors {
 }
 
 /// One flight's estimator: the sensors' and the filter's state, and the error sums (the sensor
-/// models and the filter themselves are the flight's [`InLoop`], passed to each tick).
+/// models and the filter themselves are the flight's [`InLoop`], passed to each tick). Made by
+/// [`InLoop::start`]; a loop stepped by hand ticks it with [`quad_dynamics::Tick::new`].
 #[derive(Debug, Clone)]
-pub(crate) struct Running {
+pub struct InLoopState {
     sensor_state: SensorState,
     filter: EkfState,
     fixes: Vec<Measurement>,
@@ -73,8 +74,8 @@ pub(crate) struct Running {
 
 impl InLoop {
     /// Starts the sensors from `seed` and the filter at the true initial state `x0` (unknown
-    /// biases: zero, with the filter's initial uncertainty).
-    pub(crate) fn start(&self, seed: u64, x0: &StateVector, gravity: f64) -> Running {
+    /// biases: zero, with the filter's initial uncertainty); its first tick is at `x0`'s time.
+    pub fn start(&self, seed: u64, x0: &StateVector, gravity: f64) -> InLoopState {
         let e = block(x0, idx::EULER);
         let belief = InitialBelief {
             t: 0.0,
@@ -84,7 +85,7 @@ impl InLoop {
             accel_bias: Vector3::zeros(),
             gyro_bias: Vector3::zeros(),
         };
-        Running {
+        InLoopState {
             sensor_state: self.sensors.start(seed),
             filter: self.ekf.init(&belief),
             fixes: Vec::with_capacity(self.sensors.max_fixes_per_call()),
@@ -103,10 +104,10 @@ impl InLoop {
     }
 }
 
-impl Running {
+impl InLoopState {
     /// One tick of the sensors and filter of `in_loop` (those this was started by): sense,
     /// predict, correct; the estimate as the state the controller reads.
-    pub(crate) fn tick(&mut self, in_loop: &InLoop, tick: &Tick<'_>) -> StateVector {
+    pub fn tick(&mut self, in_loop: &InLoop, tick: &Tick<'_>) -> StateVector {
         let (t, x) = (tick.t, tick.state);
         let (sensors, ekf) = (&in_loop.sensors, &in_loop.ekf);
         let imu = sensors.imu(&mut self.sensor_state, t, x, &tick.derivative(), self.gravity);
@@ -144,17 +145,17 @@ impl Running {
     }
 
     /// The estimate as a plant state vector (what the last tick returned).
-    pub(crate) fn estimate(&self) -> StateVector {
+    pub fn estimate(&self) -> StateVector {
         self.filter.state_vector()
     }
 
     /// Whether the filter's estimate was healthy at the last tick (`estimator::Ekf::is_healthy`).
-    pub(crate) fn is_healthy(&self) -> bool {
+    pub fn is_healthy(&self) -> bool {
         self.healthy
     }
 
     /// The error summary of the flight so far.
-    pub(crate) fn errors(&self) -> EstimationErrors {
+    pub fn errors(&self) -> EstimationErrors {
         let n = self.ticks.max(1) as f64;
         EstimationErrors {
             position_rms_m: (self.sums[0] / n).sqrt(),

@@ -5,8 +5,7 @@
 mod in_loop;
 mod metrics;
 
-pub use in_loop::EstimationErrors;
-pub(crate) use in_loop::Running;
+pub use in_loop::{EstimationErrors, InLoopState};
 pub use metrics::{AXES, AxisErrors, Metrics, RotorUse};
 
 use control_pid::{Cascade, CascadeCommand, Controller, FlatModel, FlatOutput, flat_state};

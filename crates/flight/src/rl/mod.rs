@@ -46,10 +46,8 @@
 
 use std::collections::VecDeque;
 
-use estimator::{Ekf, EkfConfig, EstimatorError};
 use nalgebra::{Vector3, Vector4};
 use quad_dynamics::rotation::wrap_angle;
-use quad_dynamics::sensors::Sensors;
 use quad_dynamics::state::idx;
 use quad_dynamics::{
     DynamicsError, FieldError, IntegratorMemory, Mixer, MotorModel, Quadcopter, Rk4, SimOptions, StateVector,
@@ -58,8 +56,8 @@ use quad_dynamics::{
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::conditions::{ConditionsConfig, InLoop, MismatchConfig, SensorProfile, wind_of};
-use crate::fly::Running;
+use crate::conditions::{InLoop, MismatchConfig, SensorProfile, wind_of};
+use crate::fly::InLoopState;
 
 pub mod policy;
 
@@ -263,7 +261,7 @@ pub struct Episode {
 /// An episode's estimator (the sensors' and filter's state) and the predicted rotor speeds.
 #[derive(Debug, Clone)]
 struct Sensing {
-    running: Running,
+    running: InLoopState,
     rotors: [f64; 4],
 }
 
@@ -453,16 +451,7 @@ impl Task {
         // The wind's own checks, on one realisation.
         wind_of(&opts.wind, 0, opts.dt)?;
         let actuation = Actuation::new(&vehicle, opts.action);
-        let in_loop = match opts.sensors {
-            None => None,
-            Some(profile) => {
-                let models =
-                    ConditionsConfig { sensors: profile, ..ConditionsConfig::default() }.sensor_models();
-                let ekf = Ekf::new(EkfConfig::matched(&models, vehicle.gravity))
-                    .map_err(|EstimatorError::InvalidParams(v)| DynamicsError::InvalidParams(v))?;
-                Some(InLoop { sensors: Sensors::new(&models, 1.0 / opts.dt)?, ekf, failsafe: None })
-            }
-        };
+        let in_loop = opts.sensors.map(|p| InLoop::matched(p, 1.0 / opts.dt, vehicle.gravity)).transpose()?;
         Ok(Self { plant: Quadcopter::new(vehicle), reference, opts, actuation, in_loop })
     }
 
