@@ -100,6 +100,7 @@ def main() -> None:
     ap.add_argument("--normalize-obs", action="store_true", help="the environments' normalize_obs=True")
     ap.add_argument("--sensors", choices=["indoor", "outdoor"], help="observe the EKF on these sensors")
     ap.add_argument("--yaw-weight", type=float, default=0.0, help="the environments' yaw_weight")
+    ap.add_argument("--wind", choices=["light", "moderate", "severe"], help="Dryden turbulence of this severity")
     ap.add_argument("--out", default="results/ppo-hover")
     args = ap.parse_args()
     if args.steps < 1 or args.n_envs < 1 or args.eval_every < 1:
@@ -115,6 +116,8 @@ def main() -> None:
         env_kwargs["sensors"] = args.sensors
     if args.yaw_weight:
         env_kwargs["yaw_weight"] = args.yaw_weight
+    if args.wind:
+        env_kwargs["wind"] = {"kind": "dryden", "severity": args.wind}
     os.makedirs(args.out, exist_ok=True)
     venv = make_vec_env(env_id, n_envs=args.n_envs, seed=args.seed, env_kwargs=env_kwargs)
     model = PPO("MlpPolicy", venv, seed=args.seed, device="cpu", verbose=0)
