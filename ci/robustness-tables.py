@@ -17,7 +17,7 @@ import statistics
 import sys
 
 TUNED = ["pid-tuned", "fopid-tuned", "pidff-tuned", "se3-tuned", "lqr-tuned", "mpc-start", "PINN (Adam) in pid-tuned"]
-REALISTIC = ["pid-realistic", "pidff-realistic", "se3-realistic", "lqr-realistic", "mpc-realistic", "PINN (Adam) in pid-realistic"]
+REALISTIC = ["pid-realistic", "pidff-realistic", "se3-realistic", "lqr-realistic", "mpc-realistic", "mpc-offset-free", "PINN (Adam) in pid-realistic"]
 CONDITIONS = {
     "ideal": "ideal", "indoor-ekf": "indoor-ekf", "outdoor-light": "outdoor-light",
     "outdoor-moderate": "outdoor-moderate", "mass+20%": "mass +20 %", "mass-20%": "mass -20 %",

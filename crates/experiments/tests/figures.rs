@@ -4,7 +4,7 @@
 
 use experiments::figures::{
     IntervalMark, IntervalPanel, Series, SummaryEntry, best_of_each_family, errors_figure, family_color,
-    interval_figure, path_figure, summary_figure,
+    interval_figure, path_figure, shade, summary_figure, tuned_for_realistic,
 };
 use flight::trajectory::{Path, TrajectoryConfig};
 use quad_dynamics::state::idx;
@@ -88,6 +88,17 @@ fn a_controller_has_one_colour_in_every_figure() {
     for i in 0..8 {
         assert!(!controllers.contains(&family_color("naive", i)), "{i}");
     }
+}
+
+#[test]
+fn a_second_member_of_a_family_is_a_darker_shade_and_the_offset_free_mpc_is_realistic() {
+    let mpc = family_color("mpc-realistic", 0);
+    assert_eq!(family_color("mpc-offset-free", 0), mpc, "one family, one hue");
+    assert_eq!(shade(mpc, 0), mpc);
+    let (a, b) = (shade(mpc, 1), shade(mpc, 2));
+    assert!(a != mpc && b != a && a.0 < mpc.0 && b.0 < a.0, "{a:?} {b:?}");
+    assert!(tuned_for_realistic("mpc-offset-free") && tuned_for_realistic("lqr-realistic"));
+    assert!(!tuned_for_realistic("mpc-start") && !tuned_for_realistic("pid-tuned"));
 }
 
 #[test]

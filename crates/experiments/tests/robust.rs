@@ -32,7 +32,7 @@ fn tiny_toml() -> String {
         .replace("points = 256", "points = 16")
         .replace("hidden = [128, 128, 128, 128, 128, 128]", "hidden = [8, 8]")
         .replace(
-            r#"controllers = ["pid-tuned", "fopid-tuned", "pidff-tuned", "se3-tuned", "lqr-tuned", "pid-realistic", "pidff-realistic", "se3-realistic", "lqr-realistic", "mpc-start", "mpc-realistic"]"#,
+            r#"controllers = ["pid-tuned", "fopid-tuned", "pidff-tuned", "se3-tuned", "lqr-tuned", "pid-realistic", "pidff-realistic", "se3-realistic", "lqr-realistic", "mpc-start", "mpc-realistic", "mpc-offset-free"]"#,
             r#"controllers = ["pid-reference", "pidff-reference"]"#,
         )
         .replace(r#"pinn_cascade = "pid-tuned""#, r#"pinn_cascade = "pid-reference""#);

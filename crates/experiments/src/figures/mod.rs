@@ -143,6 +143,20 @@ pub fn family_color(name: &str, fallback: usize) -> RGBColor {
     }
 }
 
+/// The `k`-th darker shade of `c` (k = 0: `c`): a second or third member of one family in a
+/// panel keeps its family's hue and is told apart from the first.
+pub fn shade(c: RGBColor, k: usize) -> RGBColor {
+    let f = 0.62f64.powi(k as i32);
+    let d = |v: u8| (f64::from(v) * f).round() as u8;
+    RGBColor(d(c.0), d(c.1), d(c.2))
+}
+
+/// Whether a controller file is one of those tuned or built for the realistic conditions: named
+/// `*-realistic`, or the offset-free MPC (mpc-realistic with every estimate of its offsets).
+pub fn tuned_for_realistic(name: &str) -> bool {
+    name.contains("realistic") || name.contains("offset-free")
+}
+
 /// At most one series per family (the first given of each: callers pass them best first), the
 /// series of no family after them, at most `max` in all.
 pub fn best_of_each_family<'a>(series: &[Series<'a>], max: usize) -> Vec<Series<'a>> {

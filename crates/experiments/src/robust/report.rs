@@ -10,7 +10,7 @@ use plotters::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::{ControllerId, FlightOutcome, FlightRecord, PinnRecord, Study};
-use crate::figures::{FigureError, IntervalMark, IntervalPanel, interval_figure};
+use crate::figures::{FigureError, IntervalMark, IntervalPanel, interval_figure, tuned_for_realistic};
 
 /// The mean of a sample and the half-width of its 95 % confidence interval.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
@@ -339,7 +339,7 @@ impl Report {
             // rows of their own: at most about six lines a panel, the y axes shared per quantity.
             let groups: Vec<bool> = [false, true]
                 .into_iter()
-                .filter(|g| self.controllers.iter().any(|c| c.contains("realistic") == *g))
+                .filter(|g| self.controllers.iter().any(|c| tuned_for_realistic(c) == *g))
                 .collect();
             let height = 60 + 460 * groups.len().max(1) as u32;
             let root = SVGBackend::with_string(&mut svg, (1400, height)).into_drawing_area();
@@ -399,14 +399,19 @@ impl Report {
                     .build_cartesian_2d((x0 - pad)..(x1 + pad), (lo..hi).log_scale())
                     .map_err(|x| e(&x))?;
                 chart.configure_mesh().x_desc(x_label).y_desc(label).draw().map_err(|x| e(&x))?;
+                // Members of a family already drawn in this panel (a later one a darker shade).
+                let mut drawn_families: Vec<Option<&str>> = Vec::new();
                 for (i, (name, pts)) in lines.iter().enumerate() {
-                    if name.contains("realistic") != realistic {
+                    if tuned_for_realistic(name) != realistic {
                         continue;
                     }
                     // The controller's colour of every figure; the files tuned for the realistic
                     // conditions dashed beside their ideal-world siblings.
-                    let color = crate::figures::family_color(name, i);
-                    let dashed = name.contains("realistic");
+                    let fam = crate::figures::family(name);
+                    let earlier = drawn_families.iter().filter(|f| fam.is_some() && **f == fam).count();
+                    drawn_families.push(fam);
+                    let color = crate::figures::shade(crate::figures::family_color(name, i), earlier);
+                    let dashed = realistic;
                     let mut band: Vec<(f64, f64)> = pts.iter().map(|p| (p.value, p.hi)).collect();
                     band.extend(pts.iter().rev().map(|p| (p.value, p.lo)));
                     if band.len() >= 3 {
