@@ -363,8 +363,8 @@ fn robust_runs_a_study_resumes_it_and_writes_its_report() {
     };
     let o = args(&[]);
     assert!(o.status.success(), "{}", stderr(&o));
-    // 4 conditions x (11 baselines, the two MPC files among them, + 1 PINN in 2 cascades) x 2 seeds.
-    assert_eq!(std::fs::read_dir(out.join("flights")).unwrap().count(), 4 * 13 * 2);
+    // 4 conditions x (12 baselines, the three MPC files among them, + 1 PINN in 2 cascades) x 2 seeds.
+    assert_eq!(std::fs::read_dir(out.join("flights")).unwrap().count(), 4 * 14 * 2);
     let md = std::fs::read_to_string(out.join("report/robustness.md")).unwrap();
     for needle in [
         "| ideal | pid-tuned |",
