@@ -16,8 +16,6 @@ import os
 import statistics
 import sys
 
-TUNED = ["pid-tuned", "fopid-tuned", "pidff-tuned", "se3-tuned", "lqr-tuned", "mpc-start", "PINN (Adam) in pid-tuned"]
-REALISTIC = ["pid-realistic", "pidff-realistic", "se3-realistic", "lqr-realistic", "mpc-realistic", "mpc-offset-free", "PINN (Adam) in pid-realistic"]
 CONDITIONS = {
     "ideal": "ideal", "indoor-ekf": "indoor-ekf", "outdoor-light": "outdoor-light",
     "outdoor-moderate": "outdoor-moderate", "mass+20%": "mass +20 %", "mass-20%": "mass -20 %",
@@ -25,6 +23,11 @@ CONDITIONS = {
     "com-offset-1cm": "CoM offset 1 cm", "motor1-15%": "motor 1 at 85 %", "latency+5ms": "latency +5 ms",
     "combined": "combined",
 }
+
+
+def tuned_for_realistic(name):
+    """The report's grouping of the controllers (experiments::figures::tuned_for_realistic)."""
+    return "realistic" in name or "offset-free" in name
 
 
 def short(name):
@@ -58,7 +61,9 @@ def sweep_text(c):
 def main(path):
     d = json.load(open(path))
     cells = {(c["condition"], c["controller"]): c for c in d["cells"]}
-    for title, ctrls in [("Controllers tuned in the ideal world", TUNED), ("Tuned with the EKF in the loop", REALISTIC)]:
+    tuned = [c for c in d["controllers"] if not tuned_for_realistic(c)]
+    realistic = [c for c in d["controllers"] if tuned_for_realistic(c)]
+    for title, ctrls in [("Controllers tuned in the ideal world", tuned), ("Tuned with the EKF in the loop", realistic)]:
         print(f"{title}:\n")
         print("| condition | " + " | ".join(short(c) for c in ctrls) + " |")
         print("| --- |" + " --- |" * len(ctrls))

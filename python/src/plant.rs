@@ -360,11 +360,8 @@ impl Core {
     fn start_sensing(&self, env: &mut Env) {
         if let Some(il) = &self.in_loop {
             let plant = env.plant.as_deref().unwrap_or(&self.plant);
-            let mut s = il.start(env.seed, &env.x, plant.vehicle().gravity);
-            let acting = [0, 1, 2, 3].map(|i| env.x[idx::ROTOR + i]);
             let wind = env.wind.as_ref().unwrap_or(&self.wind);
-            s.tick(il, &Tick::new(env.t0, &env.x, plant, wind, &acting));
-            env.sensing = Some(Box::new(s));
+            env.sensing = Some(Box::new(il.start_at(env.seed, env.t0, &env.x, plant, wind)));
         }
     }
 
@@ -830,11 +827,12 @@ impl BatchSim {
         if self.core.in_loop.is_none() {
             return Ok(None);
         }
-        let v: Vec<f64> = self
-            .envs
-            .iter()
-            .flat_map(|e| e.sensing.as_ref().expect("started").estimate().iter().copied().collect::<Vec<_>>())
-            .collect();
+        let mut v = Vec::with_capacity(self.envs.len() * STATE_DIM);
+        for e in &self.envs {
+            v.extend_from_slice(
+                e.sensing.as_ref().expect("started with the simulator").estimate().as_slice(),
+            );
+        }
         v.into_pyarray(py).reshape([self.envs.len(), STATE_DIM]).map(Some)
     }
 

@@ -6,7 +6,7 @@ use estimator::{EkfState, Estimator, InitialBelief};
 use nalgebra::{UnitQuaternion, Vector3};
 use quad_dynamics::sensors::{FaultCounts, Measurement, SensorState};
 use quad_dynamics::state::{block, idx};
-use quad_dynamics::{StateVector, Tick};
+use quad_dynamics::{Quadcopter, StateVector, Tick, Wind};
 use serde::{Deserialize, Serialize};
 
 use crate::conditions::InLoop;
@@ -51,7 +51,8 @@ pub struct EstimationErrors {
 
 /// One flight's estimator: the sensors' and the filter's state, and the error sums (the sensor
 /// models and the filter themselves are the flight's [`InLoop`], passed to each tick). Made by
-/// [`InLoop::start`]; a loop stepped by hand ticks it with [`quad_dynamics::Tick::new`].
+/// [`InLoop::start`] (or [`InLoop::start_at`] for a loop stepped by hand, which ticks it with
+/// [`quad_dynamics::Tick::new`]).
 #[derive(Debug, Clone)]
 pub struct InLoopState {
     sensor_state: SensorState,
@@ -101,6 +102,25 @@ impl InLoop {
             sigma_max: 0.0,
             healthy: true,
         }
+    }
+}
+
+impl InLoop {
+    /// [`InLoop::start`] at `x0` and its first tick there at `t0`, under `x0`'s rotor speeds (as
+    /// `quad_dynamics::simulate_observed`'s first tick): a loop stepped by hand then ticks it after
+    /// every step.
+    pub fn start_at(
+        &self,
+        seed: u64,
+        t0: f64,
+        x0: &StateVector,
+        plant: &Quadcopter,
+        wind: &Wind,
+    ) -> InLoopState {
+        let mut s = self.start(seed, x0, plant.vehicle().gravity);
+        let acting: [f64; 4] = std::array::from_fn(|i| x0[idx::ROTOR + i]);
+        s.tick(self, &Tick::new(t0, x0, plant, wind, &acting));
+        s
     }
 }
 

@@ -261,7 +261,7 @@ pub struct Episode {
 /// An episode's estimator (the sensors' and filter's state) and the predicted rotor speeds.
 #[derive(Debug, Clone)]
 struct Sensing {
-    running: InLoopState,
+    estimator: InLoopState,
     rotors: [f64; 4],
 }
 
@@ -284,7 +284,7 @@ impl Episode {
 
     /// The estimate the observation is made of at the episode's tick, when the task observes one.
     pub fn estimate(&self) -> Option<StateVector> {
-        self.sensing.as_ref().map(|s| s.running.estimate())
+        self.sensing.as_ref().map(|s| s.estimator.estimate())
     }
 
     /// The vehicle this episode flies, if it was randomised.
@@ -492,11 +492,8 @@ impl Task {
         ep.queue = std::iter::repeat_n([self.actuation.hover; 4], self.opts.latency_ticks).collect();
         if let Some(il) = &self.in_loop {
             let plant = ep.plant.as_deref().unwrap_or(&self.plant);
-            let mut running = il.start(seed, &x, plant.vehicle().gravity);
-            let acting = [0, 1, 2, 3].map(|i| x[idx::ROTOR + i]);
-            let wind = ep.wind.as_ref().unwrap_or(&Wind::None);
-            running.tick(il, &Tick::new(0.0, &x, plant, wind, &acting));
-            ep.sensing = Some(Box::new(Sensing { running, rotors: [self.actuation.hover; 4] }));
+            let estimator = il.start_at(seed, 0.0, &x, plant, ep.wind.as_ref().unwrap_or(&Wind::None));
+            ep.sensing = Some(Box::new(Sensing { estimator, rotors: [self.actuation.hover; 4] }));
         }
         ep
     }
@@ -542,7 +539,7 @@ impl Task {
                 Ok(()) => {
                     if let (Some(il), Some(s)) = (&self.in_loop, ep.sensing.as_deref_mut()) {
                         let wind = ep.wind.as_ref().unwrap_or(&Wind::None);
-                        s.running.tick(il, &Tick::new(t1, &ep.x, plant, wind, &u));
+                        s.estimator.tick(il, &Tick::new(t1, &ep.x, plant, wind, &u));
                         self.actuation.predict_rotors(&mut s.rotors, &sent, t1 - t0);
                     }
                 }
@@ -590,7 +587,7 @@ impl Task {
         let (p, v, yaw) = self.reference_at(ep);
         match &ep.sensing {
             Some(s) => self.actuation.observe(
-                &s.running.estimate(),
+                &s.estimator.estimate(),
                 &s.rotors,
                 &p,
                 &v,
